@@ -1,0 +1,35 @@
+# Set-up and the two everyday commands (see README.md).
+#   make demo   installs everything into .venv (first time only) and runs the main job
+#   make test   installs everything into .venv (first time only) and runs the whole test suite
+PYTHON ?= python3
+VENV   ?= .venv
+BIN    := $(VENV)/bin
+STAMP  := $(VENV)/.ftc_installed
+export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
+
+.PHONY: setup demo test bench lint clean
+
+$(STAMP): requirements.txt setup.py package.xml
+	@$(PYTHON) -c 'import sys; sys.exit(0 if sys.version_info[:2] == (3, 11) else "ftc_control needs Python 3.11 (the ROS 2 Jazzy wheels are built for it); set PYTHON=python3.11")'
+	$(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install --quiet --upgrade 'pip==26.3'
+	$(BIN)/python -m pip install --quiet -r requirements.txt
+	$(BIN)/python -m pip install --quiet --no-deps --no-build-isolation -e .
+	@touch $@
+
+setup: $(STAMP)
+
+demo: $(STAMP)
+	ROS_DOMAIN_ID=$${ROS_DOMAIN_ID:-42} $(BIN)/ftc demo --scenario all --duration 5 --output runs/demo
+
+test: $(STAMP)
+	$(BIN)/python -m pytest -q
+
+bench: $(STAMP)
+	$(BIN)/python bench/bench_sim.py
+
+lint: $(STAMP)
+	$(BIN)/python -m mypy ftc_control/core
+
+clean:
+	rm -rf $(VENV) build install log runs

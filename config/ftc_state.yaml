@@ -1,0 +1,53 @@
+# ftc_state: Theorem 3.1: controller (17) with measured velocity and the exact model.
+# Theorem 3.1 assumes no uncertainty: the controller's model is the actual one and there is no
+# disturbance. The observer (27) runs beside it (its estimate is recorded, not used).
+# One file fully describes the scenario: load it with
+#   plant_simulator --ros-args --params-file config/ftc_state.yaml   (and the other nodes), or
+#   ftc sim --params config/ftc_state.yaml --output runs/ftc_state
+/**:
+  ros__parameters:
+    scenario: ftc_state
+    joints: [joint1, joint2]
+    rate_hz: 1000.0                     # control and sampling rate (Hz)
+    timing_mode: lockstep               # lockstep | realtime
+    nominal_model:                      # the controller's and observer's model (M0, C0, F0)
+      inertia: [0.0398, 0.0026, -0.0015, 0.0081]
+      viscous_friction: [0.534684, 0.001]
+      coulomb_friction: [0.81958, 0.002]
+plant_simulator:
+  ros__parameters:
+    # actual parameters of the arm, Section 5
+    model:
+      inertia: [0.0398, 0.0026, -0.0015, 0.0081]       # p1..p4 (kg m^2)
+      viscous_friction: [0.534684, 0.001]               # fv1, fv2
+      coulomb_friction: [0.81958, 0.002]                # fc1, fc2
+    substeps: 10                                        # RK4 steps per control period (10 kHz)
+    initial_position: [0.2, 0.2]                        # q(0) (rad)
+    initial_velocity: [0.0, 0.0]                        # q'(0) (rad/s)
+    disturbance:                                        # tau_d = [0.2 sin(10 t), 0.1 sin(10 t)]
+      amplitude: [0.0, 0.0]
+      frequency: 10.0                                   # rad/s
+    publish_velocity: true
+velocity_observer:
+  ros__parameters:
+    observer_type: finite_time          # observer (27)
+    l1: [30.0, 50.0]                    # Simulation 1
+    l2: [500.0, 800.0]
+    beta1: 0.7                          # = (1 + beta2)/2
+    beta2: 0.4
+    substeps: 10
+ftc_controller:
+  ros__parameters:
+    law: ftc_state                      # (17) + (21)
+    velocity_source: measured
+    k1: [50.0, 50.0]
+    k2: [50.0, 50.0]
+    alpha: 0.8
+    singularity_threshold: 0.01         # lambda of (21)
+    singularity_delta: 0.01             # Delta of (21)
+    reference:                          # q_d = sin(2 pi t) on both joints
+      amplitude: [1.0, 1.0]
+      frequency: 1.0
+      phase: [0.0, 0.0]
+      offset: [0.0, 0.0]
+    max_effort: [100.0, 100.0]

@@ -1,0 +1,56 @@
+# oftc1: Theorem 4.1 / Simulation 1 (OFTC1): controller (22) with the finite-time observer (27).
+# As in Section 5, the plant has the actual parameters and the disturbance, and the controller
+# and the observer hold the estimated parameters.
+# One file fully describes the scenario: load it with
+#   plant_simulator --ros-args --params-file config/oftc1.yaml   (and the other nodes), or
+#   ftc sim --params config/oftc1.yaml --output runs/oftc1
+/**:
+  ros__parameters:
+    scenario: oftc1
+    joints: [joint1, joint2]
+    rate_hz: 1000.0                     # control and sampling rate (Hz)
+    timing_mode: lockstep               # lockstep | realtime
+    nominal_model:                      # the controller's and observer's model (M0, C0, F0)
+      inertia: [0.0286, 0.01624, -0.00045, 0.004923]
+      viscous_friction: [0.634384, 0.01196]
+      coulomb_friction: [0.91748, 0.044647]
+plant_simulator:
+  ros__parameters:
+    # actual parameters of the arm, Section 5
+    model:
+      inertia: [0.0398, 0.0026, -0.0015, 0.0081]       # p1..p4 (kg m^2)
+      viscous_friction: [0.534684, 0.001]               # fv1, fv2
+      coulomb_friction: [0.81958, 0.002]                # fc1, fc2
+    substeps: 10                                        # RK4 steps per control period (10 kHz)
+    initial_position: [0.2, 0.2]                        # q(0) (rad)
+    initial_velocity: [0.0, 0.0]                        # q'(0) (rad/s)
+    disturbance:                                        # tau_d = [0.2 sin(10 t), 0.1 sin(10 t)]
+      amplitude: [0.2, 0.1]
+      frequency: 10.0                                   # rad/s
+    publish_velocity: false
+velocity_observer:
+  ros__parameters:
+    observer_type: finite_time          # observer (27)
+    l1: [30.0, 50.0]                    # Simulation 1
+    l2: [500.0, 800.0]
+    beta1: 0.7                          # = (1 + beta2)/2
+    beta2: 0.4
+    substeps: 10
+ftc_controller:
+  ros__parameters:
+    law: oftc                           # (22)
+    velocity_source: observer
+    k1: [50.0, 50.0]
+    k2: [50.0, 50.0]
+    k3: [20.0, 20.0]
+    alpha: 0.8
+    singularity_threshold: 0.01         # lambda of (21)
+    singularity_delta: 0.01             # Delta of (21)
+    switching: sgn                      # K3 sgn(z^); 'sat' uses the boundary layer (48)
+    boundary_layer: 0.05
+    reference:                          # q_d = sin(2 pi t) on both joints
+      amplitude: [1.0, 1.0]
+      frequency: 1.0
+      phase: [0.0, 0.0]
+      offset: [0.0, 0.0]
+    max_effort: [100.0, 100.0]

@@ -1,0 +1,67 @@
+"""pytest configuration shared by every test.
+
+DDS traffic stays on this machine (ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST) and every test that
+touches DDS gets a ROS_DOMAIN_ID of its own, claimed with an flock so that parallel test runs on
+the same machine never share one (the lock is released when the process ends, even on a crash).
+"""
+from __future__ import annotations
+
+import fcntl
+import os
+from pathlib import Path
+from typing import Iterator
+
+import pytest
+
+os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+os.environ.setdefault("MPLBACKEND", "Agg")
+
+REPO = Path(__file__).resolve().parent
+SHARED_DATA = Path(os.environ.get("FTC_SHARED_DATA", REPO.parent / "shared" / "data"))
+_LOCK_DIR = Path(os.environ.get("FTC_DOMAIN_LOCK_DIR", "/tmp/ftc_control_domains"))
+_FIRST, _LAST = 20, 99  # domain ids handed out to tests
+
+
+def claim_domain_id() -> tuple[int, int]:
+    """Claim a free ROS domain id; returns (id, fd of the held lock)."""
+    _LOCK_DIR.mkdir(parents=True, exist_ok=True)
+    for did in range(_FIRST, _LAST + 1):
+        fd = os.open(_LOCK_DIR / f"{did}.lock", os.O_CREAT | os.O_RDWR, 0o666)
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            os.close(fd)
+            continue
+        return did, fd
+    raise RuntimeError(f"no free ROS domain id in {_FIRST}..{_LAST}")
+
+
+@pytest.fixture
+def ros_domain(monkeypatch: pytest.MonkeyPatch) -> Iterator[int]:
+    """A ROS_DOMAIN_ID of this test's own, exported to the environment (and child processes)."""
+    did, fd = claim_domain_id()
+    monkeypatch.setenv("ROS_DOMAIN_ID", str(did))
+    monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    try:
+        yield did
+    finally:
+        fcntl.flock(fd, fcntl.LOCK_UN)
+        os.close(fd)
+
+
+@pytest.fixture
+def ros_env(ros_domain: int) -> dict[str, str]:
+    """Environment for child processes: LOCALHOST discovery and this test's domain id."""
+    env = dict(os.environ)
+    env["ROS_DOMAIN_ID"] = str(ros_domain)
+    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    env["PYTHONUNBUFFERED"] = "1"
+    return env
+
+
+@pytest.fixture
+def shared_data() -> Path:
+    """../shared/data, or skip when it is not there."""
+    if not SHARED_DATA.is_dir():
+        pytest.skip(f"shared data not found at {SHARED_DATA} (set FTC_SHARED_DATA)")
+    return SHARED_DATA

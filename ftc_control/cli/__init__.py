@@ -1,0 +1,1 @@
+"""ftc_control.cli."""

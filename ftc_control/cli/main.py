@@ -1,0 +1,76 @@
+"""``ftc``: the command-line tool of ftc_control.
+
+Sub-commands: ``demo`` (the live ROS graph), ``sim`` (the same scenario offline), ``report``
+(figures and metrics from a bag), ``observe`` (the velocity observer over a recorded log) and
+``bag info``. Each sub-command lives in its own module with ``register(subparsers)``; modules
+are imported lazily so that ``ftc --help`` is fast and ``ftc sim`` needs no ROS.
+"""
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+from typing import Sequence
+
+from ftc_control import __version__
+from ftc_control.errors import FtcError
+
+_COMMANDS = (
+    ("demo", "ftc_control.cli.demo"),
+    ("sim", "ftc_control.cli.sim"),
+    ("report", "ftc_control.cli.report"),
+    ("observe", "ftc_control.cli.observe"),
+)
+
+
+def _register(sub: argparse._SubParsersAction, module: str) -> None:
+    try:
+        mod = importlib.import_module(module)
+    except ModuleNotFoundError as exc:  # a sub-command not built yet
+        if exc.name != module:
+            raise
+        return
+    mod.register(sub)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The ``ftc`` argument parser with every sub-command."""
+    parser = argparse.ArgumentParser(
+        prog="ftc",
+        description="Observer-based finite-time tracking control for robot manipulators "
+                    "(ROS 2 Jazzy). Reproduce the paper's Section 5 live or offline, make "
+                    "reports from bags, and run the velocity observer over recorded logs.",
+        epilog="Run 'ftc COMMAND --help' for the options of a command.",
+    )
+    parser.add_argument("--version", action="version", version=f"ftc_control {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    for _name, module in _COMMANDS:
+        _register(sub, module)
+    bag = sub.add_parser("bag", help="inspect rosbag2 bags",
+                         description="Inspect rosbag2 bags (MCAP or sqlite3).")
+    bag_sub = bag.add_subparsers(dest="bag_command", metavar="BAG_COMMAND")
+    _register(bag_sub, "ftc_control.cli.bag_info")
+    bag.set_defaults(func=lambda args: (bag.print_help(), 2)[1])
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of ``ftc``; returns the exit status."""
+    parser = build_parser()
+    args = parser.parse_args(list(sys.argv[1:] if argv is None else argv))
+    func = getattr(args, "func", None)
+    if func is None:
+        parser.print_help()
+        return 2
+    try:
+        return int(func(args) or 0)
+    except FtcError as exc:
+        print(f"ftc {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f"ftc {args.command}: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,247 @@
+"""Finite-time tracking controllers: (15)-(17) with (21), OFTC (22)/(42), and FIDC (50).
+
+Every law here computes a commanded acceleration ``U`` and the torque
+``τ = M0(q) U + h0(q, v)`` through the controller's model (``M0, h0`` of
+:mod:`ftc_control.core.model`), where ``v`` is the velocity the controller has.
+
+Choices where the paper leaves room (each documented at the equation):
+
+* (22) and (42) write ``C(q, q̇) q̇`` although ``q̇`` is not measured. A real implementation
+  can only use the estimate, so the bias term is ``h0(q, p̂2)``; likewise ``ẋ1`` inside
+  ``φ̇`` of (21) is ``p̂2 - q̇_d``. With measured velocity (17) these are the true values.
+* (22) and (42) differ only in the model the controller holds (exact ``M`` versus estimated
+  ``M0``), which is a property of the scenario, not of the law: both are ``law = "oftc"``.
+* (17) is (22) without the switching term; ``law = "ftc_state"`` ignores ``k3``.
+* (49) has friction where (10) has gravity; the controllers compensate the model's friction
+  ``F0(v)`` as (50) does explicitly, inside ``h0``.
+* ``sgn`` in (22)/(42) can be replaced by the boundary-layer ``sat`` of (48) (Remark 8).
+* Saturation to ``max_effort`` is a safety layer applied after the law (not in the paper).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Sequence
+
+import numpy as np
+from numba import njit
+
+from ftc_control.core.functions import sat, sig
+from ftc_control.core.model import RobotModel, TwoLinkArm, two_link_inverse
+from ftc_control.errors import FtcParameterError
+
+LAWS = ("ftc_state", "oftc", "fidc")
+SWITCHING = ("sgn", "sat")
+
+
+@njit(cache=True)
+def ftc_accel(x1: np.ndarray, x2: np.ndarray, ad: np.ndarray, k1: np.ndarray, k2: np.ndarray,
+              k3: np.ndarray, alpha: float, lam: float, delta_phi: float,
+              boundary_layer: float) -> np.ndarray:
+    """Commanded acceleration of the finite-time laws (17), (22), (42).
+
+    ``U = q̈_d - x1 - K2 Sig(z)^α + φ̇(x1) - K3 s(z)`` (26), with ``φ = -K1 Sig(x1)^α`` (16),
+    ``z = x2 - φ(x1)`` (15)/(23), ``φ̇`` from (21), and ``s = sgn`` (``boundary_layer <= 0``)
+    or ``sat`` of (48).
+
+    Parameters
+    ----------
+    x1 : ndarray, shape (n,)
+        Tracking error ``e = q - q_d`` (rad), (13).
+    x2 : ndarray, shape (n,)
+        Velocity error ``v - q̇_d`` (rad/s) with the measured or estimated velocity ``v``.
+    ad : ndarray, shape (n,)
+        Desired acceleration q̈_d (rad/s²).
+    k1, k2, k3 : ndarray, shape (n,)
+        Diagonals of K1, K2, K3 (``k3 = 0`` gives (17)).
+    alpha : float
+        Exponent α in (0, 1).
+    lam, delta_phi : float
+        Threshold λ and substitute Δ of (21) (rad).
+    boundary_layer : float
+        δ of (48); ``<= 0`` means ``sgn``.
+
+    Returns
+    -------
+    ndarray, shape (n,): U (rad/s²).
+    """
+    n = x1.shape[0]
+    phi = -k1 * sig(x1, alpha)
+    z = x2 - phi
+    phidot = np.empty(n)
+    dpow = delta_phi ** (alpha - 1.0)
+    for i in range(n):
+        if x2[i] == 0.0:
+            phidot[i] = 0.0
+        elif abs(x1[i]) >= lam:
+            phidot[i] = -k1[i] * alpha * abs(x1[i]) ** (alpha - 1.0) * x2[i]
+        else:
+            phidot[i] = -k1[i] * alpha * dpow * x2[i]
+    return ad - x1 - k2 * sig(z, alpha) + phidot - k3 * sat(z, boundary_layer)
+
+
+@njit(cache=True)
+def fidc_accel(e: np.ndarray, edot: np.ndarray, ad: np.ndarray, kp: np.ndarray,
+               kd: np.ndarray, alpha1: float, alpha2: float) -> np.ndarray:
+    """Commanded acceleration of FIDC (50): ``q̈_d - Kp Sig(e)^α1 - Kd Sig(ė)^α2`` (rad/s²)."""
+    return ad - kp * sig(e, alpha1) - kd * sig(edot, alpha2)
+
+
+def _gain(name: str, value: Sequence[float] | float, n: int, *, allow_zero: bool = False
+          ) -> np.ndarray:
+    arr = np.asarray(value, dtype=float)
+    if arr.ndim == 0:
+        arr = np.full(n, float(arr))
+    if arr.shape != (n,):
+        raise FtcParameterError(name, f"expected {n} values (one per joint), got {arr.size}: "
+                                      f"{np.asarray(value).tolist()!r}")
+    if not np.all(np.isfinite(arr)):
+        raise FtcParameterError(name, f"expected finite values, got {arr.tolist()!r}")
+    if allow_zero and np.any(arr < 0.0):
+        raise FtcParameterError(name, f"expected values >= 0, got {arr.tolist()!r}")
+    if not allow_zero and np.any(arr <= 0.0):
+        raise FtcParameterError(name, f"expected positive values (a positive definite "
+                                      f"diagonal gain), got {arr.tolist()!r}")
+    return arr
+
+
+def _exponent(name: str, value: float, low: float = 0.0, high: float = 1.0) -> float:
+    v = float(value)
+    if not (np.isfinite(v) and low < v < high):
+        raise FtcParameterError(name, f"expected a value in ({low:g}, {high:g}), got {value!r}")
+    return v
+
+
+def _positive(name: str, value: float, *, allow_zero: bool = False) -> float:
+    v = float(value)
+    if not np.isfinite(v) or v < 0.0 or (v == 0.0 and not allow_zero):
+        raise FtcParameterError(name, f"expected a finite value {'>=' if allow_zero else '>'} 0, "
+                                      f"got {value!r}")
+    return v
+
+
+@dataclass(frozen=True, eq=False)
+class ControllerConfig:
+    """Gains and options of a controller; validated on construction.
+
+    Parameters
+    ----------
+    law : {"ftc_state", "oftc", "fidc"}
+        (17) with measured velocity, (22)/(42) with the observer's velocity, or FIDC (50).
+    n_joints : int
+    k1, k2, k3 : sequence of n floats
+        Diagonals of K1, K2 (> 0) and K3 (>= 0) of (16), (17), (22).
+    alpha : float
+        α in (0, 1) of (16)-(17).
+    lam, delta_phi : float
+        λ > 0 and Δ > 0 of (21) (rad).
+    switching : {"sgn", "sat"}
+        ``K3 sgn(ẑ)`` or the boundary layer ``K3 sat(ẑ)`` of (48).
+    boundary_layer : float
+        δ > 0 of (48) (rad/s), used when ``switching == "sat"``.
+    kp, kd : sequence of n floats
+        FIDC gains of (50), > 0.
+    alpha1, alpha2 : float
+        FIDC exponents of (50), in (0, 1).
+    max_effort : sequence of n floats
+        Per-joint torque limit (N·m), > 0; the command is clipped to ±max_effort.
+    """
+
+    law: str
+    n_joints: int = 2
+    k1: Sequence[float] = (50.0, 50.0)
+    k2: Sequence[float] = (50.0, 50.0)
+    k3: Sequence[float] = (20.0, 20.0)
+    alpha: float = 0.8
+    lam: float = 0.01
+    delta_phi: float = 0.01
+    switching: str = "sgn"
+    boundary_layer: float = 0.05
+    kp: Sequence[float] = (1000.0, 1000.0)
+    kd: Sequence[float] = (500.0, 500.0)
+    alpha1: float = 0.7
+    alpha2: float = 2.0 * 0.7 / 1.7
+    max_effort: Sequence[float] = (100.0, 100.0)
+    arrays: dict[str, np.ndarray] = field(init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        if self.law not in LAWS:
+            raise FtcParameterError("law", f"expected one of {', '.join(LAWS)}, got {self.law!r}")
+        if self.switching not in SWITCHING:
+            raise FtcParameterError("switching", f"expected one of {', '.join(SWITCHING)}, "
+                                                 f"got {self.switching!r}")
+        n = self.n_joints
+        arrays = {
+            "k1": _gain("k1", self.k1, n), "k2": _gain("k2", self.k2, n),
+            "k3": _gain("k3", self.k3, n, allow_zero=True),
+            "kp": _gain("kp", self.kp, n), "kd": _gain("kd", self.kd, n),
+            "max_effort": _gain("max_effort", self.max_effort, n),
+        }
+        _exponent("alpha", self.alpha)
+        _exponent("alpha1", self.alpha1)
+        _exponent("alpha2", self.alpha2)
+        _positive("lam", self.lam)
+        _positive("delta_phi", self.delta_phi)
+        _positive("boundary_layer", self.boundary_layer)
+        object.__setattr__(self, "arrays", arrays)
+
+
+@dataclass(frozen=True, eq=False)
+class Controller:
+    """A controller law bound to the controller's model; no state.
+
+    Parameters
+    ----------
+    config : ControllerConfig
+    model : RobotModel
+        The controller's model (``M0, h0``): exact for Theorem 3.1/4.1, estimated for 5.1.
+    """
+
+    config: ControllerConfig
+    model: RobotModel
+
+    def __post_init__(self) -> None:
+        if self.model.n_joints != self.config.n_joints:
+            raise FtcParameterError("joints", f"controller has {self.config.n_joints} joints, "
+                                              f"model has {self.model.n_joints}")
+
+    def accel(self, q: np.ndarray, v: np.ndarray, qd: np.ndarray, vd: np.ndarray,
+              ad: np.ndarray) -> np.ndarray:
+        """Commanded acceleration U (rad/s²), shape (n,), of the configured law."""
+        c = self.config
+        g = c.arrays
+        e = q - qd
+        x2 = v - vd
+        if c.law == "fidc":
+            return fidc_accel(e, x2, ad, g["kp"], g["kd"], c.alpha1, c.alpha2)  # (50)
+        k3 = g["k3"] if c.law == "oftc" else np.zeros_like(g["k3"])          # (17): no K3
+        bl = c.boundary_layer if c.switching == "sat" else 0.0
+        return ftc_accel(e, x2, ad, g["k1"], g["k2"], k3, c.alpha, c.lam, c.delta_phi, bl)
+
+    def compute(self, q: np.ndarray, v: np.ndarray, qd: np.ndarray, vd: np.ndarray,
+                ad: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Torque and commanded acceleration for one sample.
+
+        Parameters
+        ----------
+        q : ndarray, shape (n,)
+            Measured position (rad).
+        v : ndarray, shape (n,)
+            Measured (17), (50) or estimated p̂2 (22), (42) velocity (rad/s).
+        qd, vd, ad : ndarray, shape (n,)
+            Reference position, velocity, acceleration.
+
+        Returns
+        -------
+        tau : ndarray, shape (n,)
+            ``M0(q) U + h0(q, v)``, clipped to ±max_effort (N·m).
+        u : ndarray, shape (n,)
+            The law's commanded acceleration U (rad/s²).
+        """
+        u = self.accel(q, v, qd, vd, ad)
+        model = self.model
+        if isinstance(model, TwoLinkArm):
+            tau = two_link_inverse(model.theta, q, v, u)
+        else:
+            tau = model.inverse(q, v, u)
+        lim = self.config.arrays["max_effort"]
+        return np.minimum(np.maximum(tau, -lim), lim), u

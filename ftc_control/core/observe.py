@@ -1,0 +1,285 @@
+"""Velocity observers of the paper: the finite-time observer (27) and the sliding-mode observer (43).
+
+Both estimate ``p̂1 ≈ q`` and ``p̂2 ≈ q̇`` from sampled positions:
+
+    (27)  p̂1' = p̂2 + L1 Sig(p̃1)^β1,   p̂2' = F̂ + L2 Sig(p̃1)^β2,   β1 = (1 + β2)/2
+    (43)  p̂1' = p̂2 + L1 Sig(p̃1)^β1,   p̂2' = F̂ + L3 sgn(p̃1)
+
+with ``p̃1 = q - p̂1`` and ``F̂ = U``, the commanded acceleration. The observer does not need the
+controller's internals: for a torque command ``τ`` held over the next period,
+``U = M0(q)^-1 (τ - h0(q, p̂2))`` (:func:`commanded_acceleration`), which equals (26) when the
+torque comes from (22)/(42) and is not clipped.
+
+Discretization: between two samples ``(t_{k-1}, q_{k-1})`` and ``(t_k, q_k)`` the observer ODE is
+integrated over the true step ``t_k - t_{k-1}`` by ``substeps`` classical RK4 steps, with ``q``
+interpolated linearly between the samples and ``U`` held (the torque is held by the plant). The
+initial state follows the paper: ``p̂1 = q(0)``, ``p̂2 = 0`` (below (27)). ``boundary_layer > 0``
+replaces ``sgn`` in (43) with ``sat`` of (48).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import NamedTuple, Sequence
+
+import numpy as np
+from numba import njit
+
+from ftc_control.core.model import RobotModel, TwoLinkArm, two_link_forward
+from ftc_control.errors import FtcInputError, FtcParameterError
+
+KINDS = ("finite_time", "sliding_mode")
+
+
+@njit(cache=True, inline="always")
+def _spow(x: float, a: float) -> float:
+    """Scalar Sig(x)^a of (9)."""
+    if x > 0.0:
+        return x ** a
+    if x < 0.0:
+        return -((-x) ** a)
+    return 0.0
+
+
+@njit(cache=True, inline="always")
+def _ssat(x: float, delta: float) -> float:
+    """Scalar sat of (48) (sgn when delta <= 0)."""
+    if delta <= 0.0:
+        return 1.0 if x > 0.0 else (-1.0 if x < 0.0 else 0.0)
+    r = x / delta
+    return 1.0 if r >= 1.0 else (-1.0 if r <= -1.0 else r)
+
+
+@njit(cache=True, inline="always")
+def _rhs(p1: float, p2: float, q: float, u: float, kind: int, l1: float, l2: float,
+         beta1: float, beta2: float, boundary_layer: float) -> tuple[float, float]:
+    e = q - p1
+    d1 = p2 + l1 * _spow(e, beta1)                     # first rows of (27), (43)
+    if kind == 0:
+        d2 = u + l2 * _spow(e, beta2)                  # (27)
+    else:
+        d2 = u + l2 * _ssat(e, boundary_layer)         # (43), l2 holding L3
+    return d1, d2
+
+
+@njit(cache=True)
+def observer_advance(p1: np.ndarray, p2: np.ndarray, q0: np.ndarray, q1: np.ndarray,
+                     u: np.ndarray, dt: float, substeps: int, kind: int, l1: np.ndarray,
+                     l2: np.ndarray, beta1: float, beta2: float, boundary_layer: float
+                     ) -> tuple[np.ndarray, np.ndarray]:
+    """Integrate (27) (``kind = 0``) or (43) (``kind = 1``) from one sample to the next.
+
+    With ``U`` held and diagonal gains the observer equations decouple joint by joint, so each
+    joint is integrated on its own with scalar arithmetic.
+
+    Parameters
+    ----------
+    p1, p2 : ndarray, shape (n,)
+        Estimate at the previous sample (rad, rad/s).
+    q0, q1 : ndarray, shape (n,)
+        Measured positions at the previous and the new sample (rad).
+    u : ndarray, shape (n,)
+        F̂ = U held over the step (rad/s²).
+    dt : float
+        True time between the samples (s), > 0.
+    substeps : int
+        RK4 steps per sample interval.
+    kind : int
+        0 for (27), 1 for (43).
+    l1, l2 : ndarray, shape (n,)
+        L1 and L2 (27) or L3 (43).
+    beta1, beta2 : float
+        Exponents (β2 unused by (43)).
+    boundary_layer : float
+        δ of (48) for (43); ``<= 0`` means ``sgn``.
+
+    Returns
+    -------
+    p1, p2 : ndarray, shape (n,), at the new sample.
+    """
+    n = p1.shape[0]
+    o1 = np.empty(n)
+    o2 = np.empty(n)
+    h = dt / substeps
+    for i in range(n):
+        a = p1[i]
+        b = p2[i]
+        dq = (q1[i] - q0[i]) / substeps
+        ui = u[i]
+        g1 = l1[i]
+        g2 = l2[i]
+        for k in range(substeps):
+            qa = q0[i] + dq * k
+            qm = qa + 0.5 * dq
+            qb = qa + dq
+            k1a, k1b = _rhs(a, b, qa, ui, kind, g1, g2, beta1, beta2, boundary_layer)
+            k2a, k2b = _rhs(a + 0.5 * h * k1a, b + 0.5 * h * k1b, qm, ui, kind, g1, g2, beta1,
+                            beta2, boundary_layer)
+            k3a, k3b = _rhs(a + 0.5 * h * k2a, b + 0.5 * h * k2b, qm, ui, kind, g1, g2, beta1,
+                            beta2, boundary_layer)
+            k4a, k4b = _rhs(a + h * k3a, b + h * k3b, qb, ui, kind, g1, g2, beta1, beta2,
+                            boundary_layer)
+            a = a + h / 6.0 * (k1a + 2.0 * k2a + 2.0 * k3a + k4a)
+            b = b + h / 6.0 * (k1b + 2.0 * k2b + 2.0 * k3b + k4b)
+        o1[i] = a
+        o2[i] = b
+    return o1, o2
+
+
+class ObserverState(NamedTuple):
+    """State of a velocity observer between samples.
+
+    Attributes
+    ----------
+    t : float
+        Time of the last sample (s).
+    p1, p2 : ndarray, shape (n,)
+        Estimated position p̂1 (rad) and velocity p̂2 (rad/s) at ``t``.
+    q : ndarray, shape (n,)
+        Last measured position (rad).
+    u : ndarray, shape (n,)
+        F̂ = U to hold over the next interval (rad/s²).
+    """
+
+    t: float
+    p1: np.ndarray
+    p2: np.ndarray
+    q: np.ndarray
+    u: np.ndarray
+
+
+def _gains(name: str, value: Sequence[float], n: int) -> np.ndarray:
+    arr = np.asarray(value, dtype=float)
+    if arr.ndim == 0:
+        arr = np.full(n, float(arr))
+    if arr.shape != (n,):
+        raise FtcParameterError(name, f"expected {n} values (one per joint), got {arr.size}: "
+                                      f"{np.asarray(value).tolist()!r}")
+    if not np.all(np.isfinite(arr)) or np.any(arr <= 0.0):
+        raise FtcParameterError(name, f"expected finite positive values, got {arr.tolist()!r}")
+    return arr
+
+
+@dataclass(frozen=True, eq=False)
+class ObserverConfig:
+    """Gains of (27) or (43); validated on construction.
+
+    Parameters
+    ----------
+    kind : {"finite_time", "sliding_mode"}
+        Observer (27) or (43).
+    n_joints : int
+    l1 : sequence of n floats
+        Diagonal of L1 (> 0).
+    l2 : sequence of n floats
+        Diagonal of L2 of (27) (> 0).
+    l3 : sequence of n floats
+        Diagonal of L3 of (43) (> 0).
+    beta1, beta2 : float
+        Exponents in (0, 1); (27) requires ``β1 = (1 + β2) / 2`` (checked to 1e-9).
+    boundary_layer : float
+        δ (rad) replacing sgn in (43) by sat (48); 0 keeps sgn.
+    substeps : int
+        RK4 substeps per sample interval, >= 1.
+    """
+
+    kind: str
+    n_joints: int = 2
+    l1: Sequence[float] = (30.0, 50.0)
+    l2: Sequence[float] = (500.0, 800.0)
+    l3: Sequence[float] = (30.0, 20.0)
+    beta1: float = 0.7
+    beta2: float = 0.4
+    boundary_layer: float = 0.0
+    substeps: int = 10
+    arrays: dict[str, np.ndarray] = field(init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        if self.kind not in KINDS:
+            raise FtcParameterError("observer_type",
+                                    f"expected one of {', '.join(KINDS)}, got {self.kind!r}")
+        n = self.n_joints
+        arrays = {"l1": _gains("l1", self.l1, n)}
+        if self.kind == "finite_time":
+            arrays["l2"] = _gains("l2", self.l2, n)
+        else:
+            arrays["l2"] = _gains("l3", self.l3, n)
+        for name in ("beta1", "beta2"):
+            v = float(getattr(self, name))
+            if not (np.isfinite(v) and 0.0 < v < 1.0):
+                raise FtcParameterError(name, f"expected a value in (0, 1), got {v!r}")
+        if self.kind == "finite_time" and abs(self.beta1 - (1.0 + self.beta2) / 2.0) > 1e-9:
+            raise FtcParameterError(
+                "beta1", f"observer (27) needs beta1 = (1 + beta2)/2 = {(1 + self.beta2) / 2:g} "
+                         f"for beta2 = {self.beta2:g}, got {self.beta1:g}")
+        bl = float(self.boundary_layer)
+        if not (np.isfinite(bl) and bl >= 0.0):
+            raise FtcParameterError("boundary_layer", f"expected a finite value >= 0, got {bl!r}")
+        if not (isinstance(self.substeps, (int, np.integer)) and 1 <= self.substeps <= 10000):
+            raise FtcParameterError("substeps", f"expected an integer in [1, 10000], "
+                                                f"got {self.substeps!r}")
+        object.__setattr__(self, "arrays", arrays)
+
+
+@dataclass(frozen=True, eq=False)
+class VelocityObserver:
+    """The observer (27) or (43) as pure functions of an :class:`ObserverState`."""
+
+    config: ObserverConfig
+
+    def init(self, t: float, q: np.ndarray) -> ObserverState:
+        """Initial state at the first sample: ``p̂1 = q``, ``p̂2 = 0``, ``U = 0`` (Section 3.2)."""
+        q = np.array(q, dtype=float)
+        n = self.config.n_joints
+        if q.shape != (n,) or not np.all(np.isfinite(q)):
+            raise FtcInputError(f"observer: expected {n} finite positions, got {q.tolist()!r}")
+        return ObserverState(float(t), q.copy(), np.zeros(n), q.copy(), np.zeros(n))
+
+    def with_input(self, state: ObserverState, u: np.ndarray) -> ObserverState:
+        """The same state with F̂ = ``u`` (rad/s², shape (n,)) held over the next interval."""
+        return state._replace(u=np.asarray(u, dtype=float))
+
+    def step(self, state: ObserverState, t: float, q: np.ndarray) -> ObserverState:
+        """Advance from ``state.t`` to the new sample ``(t, q)``.
+
+        Raises
+        ------
+        FtcInputError
+            If ``t <= state.t`` (the caller resets the observer) or ``q`` is not finite.
+        """
+        dt = float(t) - state.t
+        if not dt > 0.0:
+            raise FtcInputError(f"observer: time must increase, got t = {t!r} after {state.t!r}")
+        q = np.asarray(q, dtype=float)
+        if q.shape != state.q.shape or not np.all(np.isfinite(q)):
+            raise FtcInputError(f"observer: expected {state.q.shape[0]} finite positions, "
+                                f"got {q.tolist()!r}")
+        c = self.config
+        p1, p2 = observer_advance(state.p1, state.p2, state.q, q, state.u, dt, int(c.substeps),
+                                  0 if c.kind == "finite_time" else 1, c.arrays["l1"],
+                                  c.arrays["l2"], float(c.beta1), float(c.beta2),
+                                  float(c.boundary_layer))
+        return ObserverState(float(t), p1, p2, q.copy(), state.u)
+
+
+def commanded_acceleration(model: RobotModel, q: np.ndarray, v: np.ndarray,
+                           tau: np.ndarray) -> np.ndarray:
+    """F̂ = U = M0(q)^-1 (τ - h0(q, v)) for the observer, from a torque command.
+
+    Parameters
+    ----------
+    model : RobotModel
+        The nominal model (M0, h0).
+    q : ndarray, shape (n,)
+        Measured position (rad).
+    v : ndarray, shape (n,)
+        The observer's velocity estimate p̂2 (rad/s): F̂(p1, p̂2, U) of (27), (43).
+    tau : ndarray, shape (n,)
+        Torque command (N·m).
+
+    Returns
+    -------
+    ndarray, shape (n,) (rad/s²).
+    """
+    if isinstance(model, TwoLinkArm):
+        return two_link_forward(model.theta, q, v, tau)
+    return model.forward(q, v, tau)

@@ -1,0 +1,395 @@
+"""Scenarios: one ROS 2 params file fully describes one closed-loop run.
+
+The same YAML file configures the three nodes (``--params-file``) and the offline simulator
+(``ftc sim --params``). This module holds the parameter table of each node (type, default,
+description, range: the nodes build their ParameterDescriptors from it) and turns a params file
+into validated core objects. No rclpy here.
+
+File layout (ROS 2 params file)::
+
+    /**:                      # keys every node reads
+      ros__parameters: {scenario: oftc1, joints: [joint1, joint2], rate_hz: 1000.0, ...}
+    plant_simulator:
+      ros__parameters: {model: {inertia: [...]}, substeps: 10, ...}
+    velocity_observer:
+      ros__parameters: {observer_type: finite_time, l1: [...], ...}
+    ftc_controller:
+      ros__parameters: {law: oftc, k1: [...], ...}
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Mapping
+
+import numpy as np
+import yaml
+
+from ftc_control.core.control import ControllerConfig
+from ftc_control.core.model import PAPER_ACTUAL, PAPER_ESTIMATED, TwoLinkArm
+from ftc_control.core.observe import ObserverConfig
+from ftc_control.core.reference import SineReference
+from ftc_control.core.spec import ParamSpec, flatten, validate
+from ftc_control.errors import FtcParameterError
+
+NODES = ("plant_simulator", "velocity_observer", "ftc_controller")
+TIMING_MODES = ("lockstep", "realtime")
+OBSERVER_TYPES = ("finite_time", "sliding_mode", "model_free")
+
+_J = -1  # "one value per joint"
+
+
+def _model_rows(prefix: str, values: Mapping[str, Any], what: str) -> list[ParamSpec]:
+    return [
+        ParamSpec(f"{prefix}.inertia", "double_array", list(values["inertia"]),
+                  f"{what}: minimum inertia parameters p1, p2, p3, p4 of eq. (49) (kg·m²)",
+                  length=4, read_only=True),
+        ParamSpec(f"{prefix}.viscous_friction", "double_array", list(values["viscous_friction"]),
+                  f"{what}: viscous friction fv1, fv2 of eq. (49) (N·m·s/rad)", low=0.0,
+                  length=_J, read_only=True),
+        ParamSpec(f"{prefix}.coulomb_friction", "double_array", list(values["coulomb_friction"]),
+                  f"{what}: Coulomb friction fc1, fc2 of eq. (49) (N·m)", low=0.0,
+                  length=_J, read_only=True),
+    ]
+
+
+SHARED = [
+    ParamSpec("scenario", "string", "custom",
+              "label of the scenario (ftc_state, oftc1, oftc2, fidc, or any name)", read_only=True),
+    ParamSpec("joints", "string_array", ["joint1", "joint2"],
+              "joint names, in the order of the model's joints; messages are matched by name",
+              read_only=True),
+    ParamSpec("rate_hz", "double", 1000.0, "control and sampling rate (Hz)", low=1.0,
+              high=100000.0, read_only=True),
+    ParamSpec("timing_mode", "string", "lockstep",
+              "lockstep: the plant waits for each torque and publishes /clock; "
+              "realtime: the plant runs on a wall-clock timer", choices=TIMING_MODES,
+              read_only=True),
+]
+
+PLANT = SHARED + _model_rows("model", PAPER_ACTUAL, "actual plant") + [
+    ParamSpec("substeps", "int", 10, "RK4 substeps per control period", low=1, high=10000,
+              read_only=True),
+    ParamSpec("initial_position", "double_array", [0.2, 0.2], "q(0) (rad)", length=_J,
+              read_only=True),
+    ParamSpec("initial_velocity", "double_array", [0.0, 0.0], "q̇(0) (rad/s)", length=_J,
+              read_only=True),
+    ParamSpec("disturbance.amplitude", "double_array", [0.2, 0.1],
+              "amplitude a of the disturbance τ_d = a sin(ω t) (N·m)", length=_J),
+    ParamSpec("disturbance.frequency", "double", 10.0,
+              "angular frequency ω of the disturbance (rad/s)", low=0.0),
+    ParamSpec("publish_velocity", "bool", False,
+              "also publish the measured velocity in /joint_states (for (17) and FIDC (50))",
+              read_only=True),
+    ParamSpec("publish_effort", "bool", False,
+              "also publish the applied torque in /joint_states", read_only=True),
+    ParamSpec("command_timeout", "double", 0.05,
+              "realtime mode: apply zero torque when the newest command is older than this (s)",
+              low=0.0, low_open=True),
+    ParamSpec("max_duration", "double", 0.0,
+              "stop (and exit) after this much simulated time (s); 0 runs until stopped", low=0.0),
+    ParamSpec("sensor.counts_per_revolution", "int", 0,
+              "encoder resolution for position quantization; 0 disables it", low=0,
+              read_only=True),
+    ParamSpec("sensor.noise_std", "double", 0.0, "std of additive position noise (rad)",
+              low=0.0, read_only=True),
+    ParamSpec("sensor.stamp_jitter", "double", 0.0,
+              "sampling instants jitter uniformly by up to ± this (s); stamps carry the true "
+              "instants", low=0.0, read_only=True),
+    ParamSpec("sensor.seed", "int", 0, "seed of the sensor noise generator", low=0,
+              read_only=True),
+]
+
+OBSERVER = SHARED + _model_rows("nominal_model", PAPER_ESTIMATED,
+                                "observer's nominal model") + [
+    ParamSpec("observer_type", "string", "finite_time",
+              "finite_time: observer (27); sliding_mode: observer (43); model_free: F̂ = 0",
+              choices=OBSERVER_TYPES, read_only=True),
+    ParamSpec("l1", "double_array", [30.0, 50.0], "diagonal of L1 of (27)/(43) (1/s^(1-β1)·...)",
+              low=0.0, low_open=True, length=_J),
+    ParamSpec("l2", "double_array", [500.0, 800.0], "diagonal of L2 of (27)", low=0.0,
+              low_open=True, length=_J),
+    ParamSpec("l3", "double_array", [30.0, 20.0], "diagonal of L3 of (43) (rad/s²)", low=0.0,
+              low_open=True, length=_J),
+    ParamSpec("beta1", "double", 0.7, "β1 of (27)/(43); (27) needs β1 = (1 + β2)/2", low=0.0,
+              high=1.0, low_open=True, high_open=True),
+    ParamSpec("beta2", "double", 0.4, "β2 of (27)", low=0.0, high=1.0, low_open=True,
+              high_open=True),
+    ParamSpec("boundary_layer", "double", 0.0,
+              "δ of (48) replacing sgn in (43) (rad); 0 keeps sgn", low=0.0),
+    ParamSpec("substeps", "int", 10, "RK4 substeps per sample interval", low=1, high=10000),
+    ParamSpec("max_gap", "double", 0.5,
+              "a step longer than this (s) resets the estimator with a warning", low=0.0,
+              low_open=True),
+]
+
+CONTROLLER = SHARED + _model_rows("nominal_model", PAPER_ESTIMATED,
+                                  "controller's model (M0, C0, F0)") + [
+    ParamSpec("law", "string", "oftc",
+              "ftc_state: (17) with measured velocity; oftc: (22)/(42) with the observer's "
+              "velocity; fidc: (50) with measured velocity", choices=("ftc_state", "oftc", "fidc"),
+              read_only=True),
+    ParamSpec("velocity_source", "string", "observer",
+              "measured: velocity field of /joint_states; observer: "
+              "/velocity_observer/joint_states", choices=("measured", "observer"),
+              read_only=True),
+    ParamSpec("k1", "double_array", [50.0, 50.0], "diagonal of K1 of (16) (> 0)", low=0.0,
+              low_open=True, length=_J),
+    ParamSpec("k2", "double_array", [50.0, 50.0], "diagonal of K2 of (17) (> 0)", low=0.0,
+              low_open=True, length=_J),
+    ParamSpec("k3", "double_array", [20.0, 20.0], "diagonal of K3 of (22)/(42) (rad/s², >= 0)",
+              low=0.0, length=_J),
+    ParamSpec("alpha", "double", 0.8, "α of (16)-(17)", low=0.0, high=1.0, low_open=True,
+              high_open=True),
+    ParamSpec("singularity_threshold", "double", 0.01, "λ of (21) (rad)", low=0.0,
+              low_open=True),
+    ParamSpec("singularity_delta", "double", 0.01, "Δ of (21) (rad)", low=0.0, low_open=True),
+    ParamSpec("switching", "string", "sgn",
+              "K3 sgn(ẑ) as in (22)/(42), or the boundary layer sat of (48)",
+              choices=("sgn", "sat")),
+    ParamSpec("boundary_layer", "double", 0.05, "δ of (48) for switching = sat (rad/s)",
+              low=0.0, low_open=True),
+    ParamSpec("kp", "double_array", [1000.0, 1000.0], "FIDC K_p of (50)", low=0.0,
+              low_open=True, length=_J),
+    ParamSpec("kd", "double_array", [500.0, 500.0], "FIDC K_d of (50)", low=0.0,
+              low_open=True, length=_J),
+    ParamSpec("alpha1", "double", 0.7, "FIDC α1 of (50)", low=0.0, high=1.0, low_open=True,
+              high_open=True),
+    ParamSpec("alpha2", "double", 2.0 * 0.7 / 1.7, "FIDC α2 of (50), 2α1/(α1 + 1)", low=0.0,
+              high=1.0, low_open=True, high_open=True),
+    ParamSpec("max_effort", "double_array", [100.0, 100.0],
+              "per-joint torque limit; commands are clipped to ± this (N·m)", low=0.0,
+              low_open=True, length=_J),
+    ParamSpec("reference.amplitude", "double_array", [1.0, 1.0],
+              "q_d = offset + amplitude sin(2π f t + phase): amplitude (rad)", length=_J),
+    ParamSpec("reference.frequency", "double", 1.0, "reference frequency f (Hz)", low=0.0),
+    ParamSpec("reference.phase", "double_array", [0.0, 0.0], "reference phase (rad)",
+              length=_J),
+    ParamSpec("reference.offset", "double_array", [0.0, 0.0], "reference offset (rad)",
+              length=_J),
+    ParamSpec("command_topic", "string", "",
+              "if set, also publish std_msgs/Float64MultiArray torques (ordered by joints) here, "
+              "for a ros2_control effort forward_command_controller", read_only=True),
+]
+
+TABLES: dict[str, list[ParamSpec]] = {
+    "plant_simulator": PLANT,
+    "velocity_observer": OBSERVER,
+    "ftc_controller": CONTROLLER,
+}
+
+
+def validate_node(node: str, values: Mapping[str, Any]) -> dict[str, Any]:
+    """Validate a flat parameter set of one node (defaults fill the rest).
+
+    The number of joints comes from ``joints``; every per-joint array must match it.
+
+    Raises
+    ------
+    FtcParameterError
+        Naming the first offending parameter.
+    """
+    table = TABLES[node]
+    joints_spec = next(s for s in table if s.name == "joints")
+    joints = joints_spec.check(values.get("joints", joints_spec.default))
+    if len(set(joints)) != len(joints):
+        raise FtcParameterError("joints", f"expected distinct names, got {joints!r}")
+    checked = validate(table, values, n_joints=len(joints))
+    build_node_objects(node, checked)  # semantic checks (β1 = (1+β2)/2, M > 0, ...)
+    return checked
+
+
+def _arm(p: Mapping[str, Any], prefix: str) -> TwoLinkArm:
+    if len(p["joints"]) != 2:
+        raise FtcParameterError("joints", f"the two-link arm of (49) has 2 joints, got "
+                                          f"{len(p['joints'])}: {p['joints']!r}")
+    return TwoLinkArm(p[f"{prefix}.inertia"], p[f"{prefix}.viscous_friction"],
+                      p[f"{prefix}.coulomb_friction"], prefix=prefix)
+
+
+def controller_config(p: Mapping[str, Any]) -> ControllerConfig:
+    """ControllerConfig from a checked ftc_controller parameter set."""
+    return ControllerConfig(
+        law=p["law"], n_joints=len(p["joints"]), k1=p["k1"], k2=p["k2"], k3=p["k3"],
+        alpha=p["alpha"], lam=p["singularity_threshold"], delta_phi=p["singularity_delta"],
+        switching=p["switching"], boundary_layer=p["boundary_layer"], kp=p["kp"], kd=p["kd"],
+        alpha1=p["alpha1"], alpha2=p["alpha2"], max_effort=p["max_effort"])
+
+
+def observer_config(p: Mapping[str, Any]) -> ObserverConfig:
+    """ObserverConfig from a checked velocity_observer parameter set (model-based kinds)."""
+    return ObserverConfig(kind=p["observer_type"], n_joints=len(p["joints"]), l1=p["l1"],
+                          l2=p["l2"], l3=p["l3"], beta1=p["beta1"], beta2=p["beta2"],
+                          boundary_layer=p["boundary_layer"], substeps=p["substeps"])
+
+
+def reference_of(p: Mapping[str, Any]) -> SineReference:
+    """The controller's reference trajectory."""
+    return SineReference(p["reference.amplitude"], p["reference.frequency"],
+                         p["reference.phase"], p["reference.offset"])
+
+
+def build_node_objects(node: str, p: Mapping[str, Any]) -> dict[str, Any]:
+    """Core objects of a node from its checked parameters (raises FtcParameterError)."""
+    if node == "plant_simulator":
+        return {"plant": _arm(p, "model")}
+    if node == "velocity_observer":
+        out: dict[str, Any] = {}
+        if p["observer_type"] != "model_free":
+            out["observer"] = observer_config(p)
+            out["nominal"] = _arm(p, "nominal_model")
+        return out
+    if node == "ftc_controller":
+        cfg = controller_config(p)
+        if cfg.law == "ftc_state" or cfg.law == "fidc":
+            if p["velocity_source"] != "measured":
+                raise FtcParameterError(
+                    "velocity_source", f"law {cfg.law!r} uses the measured velocity ((17), (50)); "
+                                       f"expected 'measured', got {p['velocity_source']!r}")
+        return {"controller": cfg, "nominal": _arm(p, "nominal_model"),
+                "reference": reference_of(p)}
+    raise FtcParameterError("node", f"unknown node {node!r}")
+
+
+@dataclass(frozen=True)
+class ScenarioFile:
+    """A params file split per node: ``params[node]`` is the checked flat parameter set."""
+
+    path: Path | None
+    params: dict[str, dict[str, Any]]
+
+    @property
+    def name(self) -> str:
+        """The scenario label."""
+        return str(self.params["ftc_controller"]["scenario"])
+
+
+def _node_section(doc: Mapping[str, Any], key: str, path: Any) -> dict[str, Any]:
+    section = doc.get(key, {}) or {}
+    if not isinstance(section, Mapping) or set(section) - {"ros__parameters"}:
+        raise FtcParameterError(key, f"{path}: expected '{key}: {{ros__parameters: {{...}}}}'")
+    params = section.get("ros__parameters", {}) or {}
+    if not isinstance(params, Mapping):
+        raise FtcParameterError(key, f"{path}: ros__parameters must be a mapping")
+    return flatten(params)
+
+
+def parse_scenario(doc: Mapping[str, Any], path: Path | str | None = None) -> ScenarioFile:
+    """Split and validate a params-file document (already parsed YAML)."""
+    if not isinstance(doc, Mapping):
+        raise FtcParameterError("file", f"{path}: expected a ROS 2 params file (a mapping of "
+                                        f"node names), got {type(doc).__name__}")
+    unknown = set(doc) - set(NODES) - {"/**"}
+    if unknown:
+        raise FtcParameterError(sorted(unknown)[0], f"{path}: unknown node (expected "
+                                                    f"{', '.join(('/**',) + NODES)})")
+    shared = _node_section(doc, "/**", path)
+    shared.pop("use_sim_time", None)
+    known_anywhere = {s.name for t in TABLES.values() for s in t}
+    for name in shared:
+        if name not in known_anywhere:
+            raise FtcParameterError(name, f"{path}: unknown parameter under /**")
+    out: dict[str, dict[str, Any]] = {}
+    for node in NODES:
+        names = {s.name for s in TABLES[node]}
+        values = {k: v for k, v in shared.items() if k in names}
+        own = _node_section(doc, node, path)
+        own.pop("use_sim_time", None)
+        values.update(own)
+        out[node] = validate_node(node, values)
+    joints = {node: tuple(p["joints"]) for node, p in out.items()}
+    if len(set(joints.values())) != 1:
+        raise FtcParameterError("joints", f"{path}: nodes disagree on joints: {joints}")
+    return ScenarioFile(Path(path) if path else None, out)
+
+
+def load_scenario(path: str | Path) -> ScenarioFile:
+    """Read and validate a params file.
+
+    Raises
+    ------
+    FtcParameterError
+        If the file is missing, not YAML, or any parameter is invalid (the message names it).
+    """
+    path = Path(path)
+    try:
+        text = path.read_text()
+    except OSError as exc:
+        raise FtcParameterError("params", f"cannot read {path}: {exc.strerror}") from None
+    try:
+        doc = yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        raise FtcParameterError("params", f"{path} is not valid YAML: {exc}") from None
+    return parse_scenario(doc, path)
+
+
+def config_dir() -> Path:
+    """The folder holding the shipped scenario files (source tree or installed share/)."""
+    here = Path(__file__).resolve().parents[2] / "config"
+    if here.is_dir():
+        return here
+    try:
+        from ament_index_python.packages import get_package_share_directory
+        return Path(get_package_share_directory("ftc_control")) / "config"
+    except Exception:  # noqa: BLE001 - no ament index: fall back to the source layout
+        return here
+
+
+def scenario_path(name: str) -> Path:
+    """Path of a shipped scenario file by name (``oftc1`` -> ``config/oftc1.yaml``)."""
+    path = config_dir() / f"{name}.yaml"
+    if not path.is_file():
+        raise FtcParameterError("scenario", f"no shipped scenario {name!r} (looked for {path})")
+    return path
+
+
+def as_array(values: Any) -> np.ndarray:
+    """float64 array of a parameter value."""
+    return np.asarray(values, dtype=float)
+
+
+def apply_overrides(doc: dict[str, Any], overrides: list[str]) -> dict[str, Any]:
+    """Apply ``[NODE:]NAME=VALUE`` overrides to a params-file document (in place, returned).
+
+    ``NAME`` is a dotted parameter name; without ``NODE`` it goes under ``/**``. ``VALUE`` is
+    parsed as YAML (``1000.0``, ``[1.0, 2.0]``, ``sat``).
+
+    Raises
+    ------
+    FtcParameterError
+        For a malformed override.
+    """
+    for item in overrides:
+        key, sep, text = item.partition("=")
+        if not sep or not key:
+            raise FtcParameterError("--set", f"expected [NODE:]NAME=VALUE, got {item!r}")
+        node, _, name = key.rpartition(":")
+        node = node or "/**"
+        if node not in NODES and node != "/**":
+            raise FtcParameterError("--set", f"unknown node {node!r} in {item!r}")
+        try:
+            value = yaml.safe_load(text)
+        except yaml.YAMLError:
+            raise FtcParameterError("--set", f"cannot parse the value of {item!r}") from None
+        section = doc.setdefault(node, {}).setdefault("ros__parameters", {})
+        parts = name.split(".")
+        for part in parts[:-1]:
+            section = section.setdefault(part, {})
+        section[parts[-1]] = value
+    return doc
+
+
+def load_scenario_with(path: str | Path, overrides: list[str] | None = None) -> ScenarioFile:
+    """:func:`load_scenario` with ``--set`` style overrides applied."""
+    if not overrides:
+        return load_scenario(path)
+    path = Path(path)
+    try:
+        doc = yaml.safe_load(path.read_text())
+    except OSError as exc:
+        raise FtcParameterError("params", f"cannot read {path}: {exc.strerror}") from None
+    except yaml.YAMLError as exc:
+        raise FtcParameterError("params", f"{path} is not valid YAML: {exc}") from None
+    if not isinstance(doc, dict):
+        raise FtcParameterError("params", f"{path}: expected a ROS 2 params file")
+    return parse_scenario(apply_overrides(doc, overrides), path)

@@ -1,0 +1,215 @@
+"""Closed-loop simulation without a ROS graph: the same core objects the nodes run.
+
+One control period ``k`` follows the lockstep protocol of the live graph exactly
+(docs/architecture.md):
+
+1. the plant is sampled at ``t_k = k T``: ``q_k`` (through the sensor model), ``q̇_k``;
+2. the observer advances from ``t_{k-1}`` to ``t_k`` with ``U_{k-1}`` and publishes ``p̂(t_k)``;
+3. the controller computes ``τ_k`` from ``q_k``, the velocity it uses and ``q_d(t_k)``;
+4. the observer stores ``U_k = M0(q_k)^-1 (τ_k - h0(q_k, p̂2_k))`` for the next interval;
+5. the plant integrates to ``t_{k+1}`` with ``τ_k`` held (zero-order hold), ``substeps`` RK4
+   steps, and the disturbance ``τ_d(t)`` of Section 5.
+
+Time stamps are integers in nanoseconds (``t_k = k · period_ns``) and seconds are always
+``stamp_ns * 1e-9``, so that the nodes, which exchange nanosecond stamps, compute the same floats.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, Callable, Mapping, NamedTuple
+
+import numpy as np
+
+from ftc_control.core.control import Controller
+from ftc_control.core.model import TwoLinkArm
+from ftc_control.core.observe import VelocityObserver, commanded_acceleration
+from ftc_control.core.reference import SineReference
+from ftc_control.core.scenario import ScenarioFile, build_node_objects
+from ftc_control.errors import FtcParameterError
+
+NS = 1_000_000_000
+
+
+def period_ns(rate_hz: float) -> int:
+    """Control period in integer nanoseconds."""
+    return int(round(NS / float(rate_hz)))
+
+
+def stamp_seconds(stamp_ns: int) -> float:
+    """The one conversion of a stamp to seconds used everywhere (``stamp_ns * 1e-9``)."""
+    return stamp_ns * 1e-9
+
+
+class PlantState(NamedTuple):
+    """State of the simulated plant at sample ``k``."""
+
+    k: int
+    stamp_ns: int
+    q: np.ndarray
+    v: np.ndarray
+
+
+@dataclass(frozen=True, eq=False)
+class Plant:
+    """The simulated arm of eq. (49) with ZOH torque, disturbance and fixed-step RK4.
+
+    Parameters
+    ----------
+    arm : TwoLinkArm
+        Actual parameters.
+    period_ns : int
+        Control period (ns).
+    substeps : int
+        RK4 steps per period.
+    q0, v0 : ndarray, shape (n,)
+        Initial state.
+    dist_amp : ndarray, shape (n,)
+        Disturbance amplitude (N·m); ``τ_d = a sin(ω t)``.
+    dist_omega : float
+        Disturbance angular frequency ω (rad/s).
+    """
+
+    arm: TwoLinkArm
+    period_ns: int
+    substeps: int
+    q0: np.ndarray
+    v0: np.ndarray
+    dist_amp: np.ndarray
+    dist_omega: float
+
+    @classmethod
+    def from_params(cls, p: Mapping[str, Any]) -> Plant:
+        """From a checked plant_simulator parameter set."""
+        arm = build_node_objects("plant_simulator", p)["plant"]
+        return cls(arm, period_ns(p["rate_hz"]), int(p["substeps"]),
+                   np.asarray(p["initial_position"], float), np.asarray(p["initial_velocity"], float),
+                   np.asarray(p["disturbance.amplitude"], float), float(p["disturbance.frequency"]))
+
+    def init(self) -> PlantState:
+        """State at k = 0, t = 0."""
+        return PlantState(0, 0, self.q0.copy(), self.v0.copy())
+
+    def step(self, state: PlantState, tau: np.ndarray) -> PlantState:
+        """Integrate one period with ``tau`` (N·m, shape (n,)) held."""
+        q, v = self.arm.integrate(state.q, state.v, tau, stamp_seconds(state.stamp_ns),
+                                  stamp_seconds(self.period_ns), self.substeps,
+                                  self.dist_amp, self.dist_omega)
+        return PlantState(state.k + 1, state.stamp_ns + self.period_ns, q, v)
+
+    def disturbance(self, t: float) -> np.ndarray:
+        """τ_d(t) (N·m)."""
+        return self.dist_amp * np.sin(self.dist_omega * t)
+
+
+@dataclass
+class SimResult:
+    """Recorded closed-loop signals; every array has one row per sample ``k``.
+
+    Attributes
+    ----------
+    stamp_ns : ndarray of int64, shape (N,)
+    q, v : ndarray, shape (N, n)
+        True position and velocity of the plant at the samples.
+    q_meas : ndarray, shape (N, n)
+        Measured position (after the sensor model).
+    p1, p2 : ndarray, shape (N, n)
+        Observer estimates at the samples.
+    qd, vd, ad : ndarray, shape (N, n)
+        Reference.
+    tau : ndarray, shape (N, n)
+        Torque applied over ``[t_k, t_{k+1})``.
+    u : ndarray, shape (N, n)
+        Commanded acceleration of the law.
+    joints : list of str
+    scenario : str
+    """
+
+    stamp_ns: np.ndarray
+    q: np.ndarray
+    v: np.ndarray
+    q_meas: np.ndarray
+    p1: np.ndarray
+    p2: np.ndarray
+    qd: np.ndarray
+    vd: np.ndarray
+    ad: np.ndarray
+    tau: np.ndarray
+    u: np.ndarray
+    joints: list[str]
+    scenario: str
+
+    @property
+    def t(self) -> np.ndarray:
+        """Sample times (s)."""
+        return self.stamp_ns * 1e-9
+
+
+Measure = Callable[[int, int, np.ndarray], np.ndarray]
+
+
+def simulate(scenario: ScenarioFile, duration: float, *,
+             progress: Callable[[float], None] | None = None,
+             measure: Measure | None = None) -> SimResult:
+    """Run a scenario for ``duration`` seconds of simulated time.
+
+    Parameters
+    ----------
+    scenario : ScenarioFile
+        Checked parameters of the three nodes.
+    duration : float
+        Simulated time (s), > 0; ``round(duration * rate) + 1`` samples are recorded.
+    progress : callable, optional
+        Called with the fraction done, about 100 times.
+    measure : callable, optional
+        ``measure(k, stamp_ns, q) -> q_meas`` sensor model; default: the exact position.
+
+    Returns
+    -------
+    SimResult
+    """
+    if not (np.isfinite(duration) and duration > 0):
+        raise FtcParameterError("duration", f"expected a positive number of seconds, got {duration!r}")
+    pp = scenario.params["plant_simulator"]
+    po = scenario.params["velocity_observer"]
+    pc = scenario.params["ftc_controller"]
+    plant = Plant.from_params(pp)
+    obs_objs = build_node_objects("velocity_observer", po)
+    if "observer" not in obs_objs:
+        raise FtcParameterError("observer_type", "the offline simulator runs the model-based "
+                                                 "observers (27)/(43); got model_free")
+    observer = VelocityObserver(obs_objs["observer"])
+    nominal_obs = obs_objs["nominal"]
+    cobj = build_node_objects("ftc_controller", pc)
+    controller = Controller(cobj["controller"], cobj["nominal"])
+    reference: SineReference = cobj["reference"]
+    measured_velocity = pc["velocity_source"] == "measured"
+    if plant.period_ns != period_ns(pc["rate_hz"]):
+        raise FtcParameterError("rate_hz", "plant and controller disagree on rate_hz")
+
+    n = plant.q0.shape[0]
+    steps = int(round(duration * pp["rate_hz"])) + 1
+    rec = {key: np.empty((steps, n)) for key in
+           ("q", "v", "q_meas", "p1", "p2", "qd", "vd", "ad", "tau", "u")}
+    stamps = np.empty(steps, dtype=np.int64)
+    state = plant.init()
+    obs = None
+    every = max(1, steps // 100)
+    for k in range(steps):
+        t = stamp_seconds(state.stamp_ns)
+        qm = state.q if measure is None else measure(k, state.stamp_ns, state.q)
+        obs = observer.init(t, qm) if obs is None else observer.step(obs, t, qm)
+        qd, vd, ad = reference(t)
+        vel = state.v if measured_velocity else obs.p2
+        tau, u = controller.compute(qm, vel, qd, vd, ad)
+        obs = observer.with_input(obs, commanded_acceleration(nominal_obs, qm, obs.p2, tau))
+        stamps[k] = state.stamp_ns
+        for key, val in (("q", state.q), ("v", state.v), ("q_meas", qm), ("p1", obs.p1),
+                         ("p2", obs.p2), ("qd", qd), ("vd", vd), ("ad", ad), ("tau", tau),
+                         ("u", u)):
+            rec[key][k] = val
+        if k + 1 < steps:
+            state = plant.step(state, tau)
+        if progress is not None and (k % every == 0 or k + 1 == steps):
+            progress((k + 1) / steps)
+    return SimResult(stamp_ns=stamps, joints=list(pp["joints"]), scenario=str(pc["scenario"]),
+                     **rec)

@@ -1,0 +1,29 @@
+"""Exception types of ftc_control.
+
+Every error the package raises on purpose derives from :class:`FtcError` and from
+the builtin that fits it, so callers can catch either.
+"""
+from __future__ import annotations
+
+
+class FtcError(Exception):
+    """Base class of every ftc_control error."""
+
+
+class FtcParameterError(FtcError, ValueError):
+    """A parameter is missing, of the wrong type or shape, or out of range.
+
+    The message names the parameter, says what was expected and what came.
+    """
+
+    def __init__(self, name: str, message: str) -> None:
+        super().__init__(f"parameter '{name}': {message}")
+        self.name = name
+
+
+class FtcInputError(FtcError, ValueError):
+    """A measurement or message cannot be used (NaN, wrong length, unknown joint ...)."""
+
+
+class FtcBagError(FtcError, OSError):
+    """A bag cannot be read or written (missing, truncated, exists already ...)."""

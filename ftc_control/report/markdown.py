@@ -1,0 +1,256 @@
+"""report.md, metrics.json and figures of one or more runs.
+
+The report states, claim by claim, what the paper asserts in Section 5 and what the run
+measured, with the numbers, and says plainly where they disagree. Sensitivity studies (control
+rate, boundary layer (48)) are offline simulations with the same core objects as the nodes.
+"""
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any, Mapping, Sequence
+
+import numpy as np
+import yaml
+
+from ftc_control.core.scenario import ScenarioFile, apply_overrides, parse_scenario
+from ftc_control.core.simulate import simulate
+from ftc_control.report.data import RunData
+from ftc_control.report.figures import comparison_figures, run_figures, title_of
+
+#: The velocity estimate counts as converged once its error stays below this share of the
+#: reference's peak velocity.
+CONVERGED_SHARE = 0.05
+#: "Accurate": steady-state RMS estimation error below this share of the RMS velocity.
+ACCURATE_SHARE = 0.05
+#: "Fast": converged within this time (s).
+FAST_S = 0.5
+
+
+def _fmt(x: Any, unit: str = "", digits: int = 3) -> str:
+    if x is None:
+        return "never"
+    if isinstance(x, float) and not np.isfinite(x):
+        return "n/a"
+    return f"{x:.{digits}g}{(' ' + unit) if unit else ''}"
+
+
+def _sensitivity(sc: ScenarioFile, duration: float, overrides: list[str]) -> dict[str, Any]:
+    doc: dict[str, Any] = {}
+    for node, values in sc.params.items():
+        doc[node] = {"ros__parameters": dict(values)}
+    expanded = []
+    for item in overrides:  # a shared key is stored in every node's checked set
+        key = item.partition("=")[0]
+        if ":" in key:
+            expanded.append(item)
+        else:
+            expanded += [f"{node}:{item}" for node, values in sc.params.items() if key in values]
+    parsed = parse_scenario(apply_overrides(doc, expanded), sc.path)
+    return RunData.from_sim(simulate(parsed, duration)).metrics()
+
+
+def _convergence_time(run: RunData, j: int) -> float | None:
+    err = np.abs(run.p2[:, j] - run.v[:, j])
+    scale = max(float(np.max(np.abs(run.vd[:, j]))), 1e-9)
+    bad = np.nonzero(~(err <= CONVERGED_SHARE * scale))[0]
+    if bad.size == 0:
+        return float(run.t[0])
+    if bad[-1] + 1 >= run.t.shape[0]:
+        return None
+    return float(run.t[bad[-1] + 1] - run.t[0])
+
+
+def _observer_claim(run: RunData, m: Mapping[str, Any]) -> list[str]:
+    lines = []
+    verdicts = []
+    for j, name in enumerate(run.joints):
+        rms = m["joints"][name]["rms_velocity_error_rad_s"]
+        tail = run.t >= run.t[0] + 1.0
+        v_rms = float(np.sqrt(np.mean(run.v[tail, j] ** 2))) if tail.any() else float("nan")
+        rel = rms / v_rms if (rms is not None and v_rms > 0) else float("nan")
+        tc = _convergence_time(run, j)
+        ok = rel < ACCURATE_SHARE and tc is not None and tc <= FAST_S
+        verdicts.append(ok)
+        lines.append(f"| {name} | {_fmt(tc, 's')} | {_fmt(rms, 'rad/s')} | {_fmt(100 * rel)} % | "
+                     f"{'holds' if ok else 'does not hold'} |")
+    head = [f"**{run.scenario}** ({title_of(run.scenario)}): converged = error stays below "
+            f"{100 * CONVERGED_SHARE:g} % of the reference's peak velocity; accurate = steady-state "
+            f"RMS error below {100 * ACCURATE_SHARE:g} % of the RMS velocity; fast = converged "
+            f"within {FAST_S:g} s.", "",
+            "| joint | convergence time | RMS error (t ≥ 1 s) | relative | claim |",
+            "|---|---|---|---|---|"]
+    return head + lines + [""]
+
+
+def write_report(runs: Sequence[RunData], outdir: Path, *,
+                 params: Mapping[str, ScenarioFile] | None = None, mode: str = "offline",
+                 latency: Mapping[str, Mapping[str, float]] | None = None,
+                 sensitivity_duration: float = 3.0) -> list[Path]:
+    """Write ``metrics.json``, figures and ``report.md`` into ``outdir``; returns the files.
+
+    Parameters
+    ----------
+    runs : sequence of RunData
+        One per scenario.
+    outdir : Path
+    params : mapping scenario -> ScenarioFile, optional
+        Enables the offline sensitivity studies (rate, boundary layer).
+    mode : str
+        "offline", "lockstep", "realtime" or "bag", for the text.
+    latency : mapping scenario -> {p50_ms, p99_ms, late_share}, optional
+        Measured loop latency (realtime demo).
+    sensitivity_duration : float
+        Simulated time of each sensitivity run (s).
+    """
+    outdir.mkdir(parents=True, exist_ok=True)
+    files: list[Path] = []
+    metrics = {run.scenario: run.metrics() for run in runs}
+    for run in runs:
+        files += run_figures(run, outdir)
+    if len(runs) > 1:
+        files += comparison_figures(runs, outdir)
+
+    sens: dict[str, dict[str, Any]] = {}
+    if params:
+        for run in runs:
+            sc = params.get(run.scenario)
+            if sc is None:
+                continue
+            rate = float(sc.params["ftc_controller"]["rate_hz"])
+            other = 10000.0 if rate < 10000.0 else 1000.0
+            sub = int(sc.params["plant_simulator"]["substeps"])
+            plant_rate = rate * sub
+            sub_other = max(1, int(round(plant_rate / other)))
+            s: dict[str, Any] = {"rate_hz": rate, "other_rate_hz": other}
+            s["other_rate"] = _sensitivity(sc, sensitivity_duration,
+                                           [f"rate_hz={other}",
+                                            f"plant_simulator:substeps={sub_other}"])
+            s["same_rate"] = _sensitivity(sc, sensitivity_duration, [])
+            if sc.params["ftc_controller"]["law"] == "oftc":
+                s["sat"] = {d: _sensitivity(sc, sensitivity_duration,
+                                            ["ftc_controller:switching=sat",
+                                             f"ftc_controller:boundary_layer={d}"])
+                            for d in (0.05, 0.5)}
+            sens[run.scenario] = s
+    doc = {"scenarios": metrics, "mode": mode}
+    if sens:
+        doc["sensitivity_offline"] = sens
+    if latency:
+        doc["latency"] = {k: dict(v) for k, v in latency.items()}
+    mpath = outdir / "metrics.json"
+    mpath.write_text(json.dumps(doc, indent=2))
+    files.append(mpath)
+
+    md: list[str] = [f"# ftc_control report ({mode})", ""]
+    md.append("Scenarios: " + ", ".join(f"**{r.scenario}** ({title_of(r.scenario)}, "
+                                        f"{_fmt(metrics[r.scenario]['duration_s'], 's')}, "
+                                        f"{_fmt(metrics[r.scenario].get('rate_hz'), 'Hz')})"
+                                        for r in runs))
+    md += ["", "Windows: RMS/max tracking error, RMS velocity-estimation error and torque total "
+           "variation use t ≥ 1 s after the start (after the transient); settling time (|e| ≤ "
+           f"{runs[0].metrics()['settling_tolerance_rad']:g} rad for good) and peak torque use "
+           "the whole run. Figures: `<scenario>_velocity.png` (paper's Fig. 2/5), "
+           "`<scenario>_tracking_error.png` (Fig. 3/6), `<scenario>_torque.png` (Fig. 4/7).", ""]
+    md += ["## Metrics", "",
+           "| scenario | joint | RMS e (rad) | max e (rad) | settling (s) | RMS p̂2 err (rad/s) "
+           "| peak τ (N·m) | τ total variation (N·m) |", "|---|---|---|---|---|---|---|---|"]
+    for r in runs:
+        for j in r.joints:
+            x = metrics[r.scenario]["joints"][j]
+            md.append(f"| {r.scenario} | {j} | {_fmt(x['rms_tracking_error_rad'])} | "
+                      f"{_fmt(x['max_tracking_error_rad'])} | {_fmt(x['settling_time_s'])} | "
+                      f"{_fmt(x['rms_velocity_error_rad_s'])} | {_fmt(x['peak_torque_nm'])} | "
+                      f"{_fmt(x['torque_total_variation_nm'])} |")
+    md.append("")
+
+    md += ["## The paper's claims, checked", "",
+           "### 1. \"The observer helps to estimate joint velocities fast and accurately\" "
+           "(Figures 2 and 5)", ""]
+    for r in runs:
+        md += _observer_claim(r, metrics[r.scenario])
+
+    md += ["### 2. \"OFTC is more robust to dynamic uncertainties and external disturbances than "
+           "FIDC\" (even though FIDC measures velocity)", ""]
+    names = {r.scenario for r in runs}
+    if "fidc" in names and names & {"oftc1", "oftc2"}:
+        for j in runs[0].joints:
+            f = metrics["fidc"]["joints"][j]["rms_tracking_error_rad"]
+            for o in ("oftc1", "oftc2"):
+                if o not in metrics:
+                    continue
+                x = metrics[o]["joints"][j]["rms_tracking_error_rad"]
+                verdict = "holds" if x < f else "does not hold"
+                md.append(f"- {j}: RMS error {o} {_fmt(x, 'rad')} vs FIDC {_fmt(f, 'rad')} "
+                          f"(ratio {_fmt(x / f if f else float('nan'))}): **{verdict}**.")
+        md.append("")
+    else:
+        md += ["Not checked in this run: it needs FIDC and an OFTC scenario "
+               "(`ftc demo --scenario all`).", ""]
+
+    md += ["### 3. \"A few weak chattering phenomena\"; a boundary layer δ (48) eliminates them",
+           ""]
+    any_sat = False
+    for r in runs:
+        s = sens.get(r.scenario, {})
+        if "sat" not in s:
+            continue
+        any_sat = True
+        base = s["same_rate"]["joints"]
+        md.append(f"**{r.scenario}**, offline, {_fmt(sensitivity_duration, 's')} "
+                  f"(torque total variation for t ≥ 1 s, and RMS tracking error):")
+        md.append("")
+        md.append("| joint | sgn: TV (N·m) | sgn: RMS e | sat δ=0.05: TV | sat δ=0.05: RMS e "
+                  "| sat δ=0.5: TV | sat δ=0.5: RMS e |")
+        md.append("|---|---|---|---|---|---|---|")
+        for j in r.joints:
+            a = base[j]
+            b = s["sat"][0.05]["joints"][j]
+            c = s["sat"][0.5]["joints"][j]
+            md.append(f"| {j} | {_fmt(a['torque_total_variation_nm'])} | "
+                      f"{_fmt(a['rms_tracking_error_rad'])} | {_fmt(b['torque_total_variation_nm'])}"
+                      f" | {_fmt(b['rms_tracking_error_rad'])} | "
+                      f"{_fmt(c['torque_total_variation_nm'])} | {_fmt(c['rms_tracking_error_rad'])} |")
+        md.append("")
+    if not any_sat:
+        md += ["Not checked in this run: it needs an OFTC scenario and its params file.", ""]
+
+    md += ["### 4. How the result depends on the control rate", ""]
+    if sens:
+        md.append("Offline simulations of the same scenario at two control rates (plant "
+                  "integrated at the same fine step):")
+        md.append("")
+        md.append("| scenario | joint | RMS e at rate A | RMS e at rate B | RMS p̂2 err A | "
+                  "RMS p̂2 err B |")
+        md.append("|---|---|---|---|---|---|")
+        for name, s in sens.items():
+            for j in s["same_rate"]["joints"]:
+                a = s["same_rate"]["joints"][j]
+                b = s["other_rate"]["joints"][j]
+                md.append(f"| {name} (A = {s['rate_hz']:g} Hz, B = {s['other_rate_hz']:g} Hz) | "
+                          f"{j} | {_fmt(a['rms_tracking_error_rad'])} | "
+                          f"{_fmt(b['rms_tracking_error_rad'])} | "
+                          f"{_fmt(a['rms_velocity_error_rad_s'])} | "
+                          f"{_fmt(b['rms_velocity_error_rad_s'])} |")
+        md.append("")
+    else:
+        md += ["Not checked: needs the scenario's params file.", ""]
+    if latency:
+        md += ["### 5. Realtime loop latency", "",
+               "| scenario | p50 (ms) | p99 (ms) | late periods |", "|---|---|---|---|"]
+        for name, lat in latency.items():
+            md.append(f"| {name} | {_fmt(lat.get('p50_ms'))} | {_fmt(lat.get('p99_ms'))} | "
+                      f"{_fmt(100 * lat.get('late_share', float('nan')))} % |")
+        md.append("")
+    md += ["## Files", ""] + [f"- `{f.name}`" for f in files if f.suffix == ".png"] + \
+          ["- `metrics.json`", "- `bag/` (open in Foxglove or PlotJuggler; `ftc bag info`)", ""]
+    rpath = outdir / "report.md"
+    rpath.write_text("\n".join(md))
+    files.append(rpath)
+    return files
+
+
+def scenario_doc(sc: ScenarioFile) -> str:
+    """The checked parameters of a scenario as a params-file YAML text."""
+    return yaml.safe_dump({node: {"ros__parameters": dict(v)} for node, v in sc.params.items()},
+                          sort_keys=False)

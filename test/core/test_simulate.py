@@ -1,0 +1,55 @@
+"""The offline closed loop: the lockstep order, ZOH, determinism."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from ftc_control.core.control import Controller
+from ftc_control.core.observe import VelocityObserver, commanded_acceleration
+from ftc_control.core.scenario import build_node_objects, load_scenario, scenario_path
+from ftc_control.core.simulate import Plant, simulate
+from ftc_control.errors import FtcParameterError
+
+
+def test_simulation_is_deterministic_and_follows_the_protocol() -> None:
+    sc = load_scenario(scenario_path("oftc2"))
+    r1 = simulate(sc, 0.2)
+    r2 = simulate(sc, 0.2)
+    for key in ("q", "v", "p1", "p2", "tau"):
+        np.testing.assert_array_equal(getattr(r1, key), getattr(r2, key))
+    assert r1.stamp_ns[1] - r1.stamp_ns[0] == 1_000_000 and r1.stamp_ns.size == 201
+    # redo the first steps by hand, from the core objects, in the lockstep order
+    plant = Plant.from_params(sc.params["plant_simulator"])
+    o = build_node_objects("velocity_observer", sc.params["velocity_observer"])
+    c = build_node_objects("ftc_controller", sc.params["ftc_controller"])
+    obs = VelocityObserver(o["observer"])
+    ctl = Controller(c["controller"], c["nominal"])
+    st = plant.init()
+    ob = obs.init(0.0, st.q)
+    for k in range(50):
+        if k:
+            ob = obs.step(ob, st.stamp_ns * 1e-9, st.q)
+        qd, vd, ad = c["reference"](st.stamp_ns * 1e-9)
+        tau, _ = ctl.compute(st.q, ob.p2, qd, vd, ad)
+        np.testing.assert_array_equal(tau, r1.tau[k])
+        np.testing.assert_array_equal(ob.p2, r1.p2[k])
+        ob = obs.with_input(ob, commanded_acceleration(o["nominal"], st.q, ob.p2, tau))
+        st = plant.step(st, tau)
+        np.testing.assert_array_equal(st.q, r1.q[k + 1])
+
+
+def test_sensor_hook_feeds_controller_and_observer_not_the_truth() -> None:
+    sc = load_scenario(scenario_path("oftc1"))
+    r = simulate(sc, 0.1, measure=lambda k, s, q: np.round(q, 3))
+    np.testing.assert_array_equal(r.q_meas, np.round(r.q, 3))
+    assert np.abs(r.q - r.q_meas).max() > 0
+
+
+def test_progress_is_reported_and_bad_duration_rejected() -> None:
+    sc = load_scenario(scenario_path("ftc_state"))
+    seen: list[float] = []
+    simulate(sc, 0.05, progress=seen.append)
+    assert seen[-1] == 1.0 and seen == sorted(seen)
+    for bad in (0.0, -1.0, float("nan")):
+        with pytest.raises(FtcParameterError, match="duration"):
+            simulate(sc, bad)
