@@ -7,7 +7,7 @@
 #
 # Gain rule (docs/observer_tuning.md): accel_bound La = 3 x the largest |acceleration| of
 # the measured velocity actual_qd on ONE tuning file (ur-20_02_12-50sec_12harm.csv:
-# max |d qd/dt| = 6.42 rad/s^2, joint 2), common to all joints, rounded up to 20 rad/s^2;
+# max |d qd/dt| = 6.42 rad/s^2, joint 2), common to all joints, rounded up to a multiple of 5: 20 rad/s^2;
 # then l1 = 1.5 sqrt(La), l2 = 1.1 La. Tested (test/eval/test_ur10e.py) on all three files.
 # Over-estimating La costs nothing at this rate and noise (h^2 l2 ~ 2.7e-3 rad >> the
 # 1e-4 rad print resolution); under-estimating it is what fails (see the doc).

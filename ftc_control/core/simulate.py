@@ -25,6 +25,7 @@ from ftc_control.core.model import TwoLinkArm
 from ftc_control.core.observe import VelocityObserver, commanded_acceleration
 from ftc_control.core.reference import SineReference
 from ftc_control.core.scenario import ScenarioFile, build_node_objects
+from ftc_control.core.sensor import SensorConfig, quantize
 from ftc_control.errors import FtcParameterError
 
 NS = 1_000_000_000
@@ -67,6 +68,11 @@ class Plant:
         Disturbance amplitude (N·m); ``τ_d = a sin(ω t)``.
     dist_omega : float
         Disturbance angular frequency ω (rad/s).
+    sensor : SensorConfig
+        Position quantization, noise and sampling-instant jitter.
+    seed : int
+        Seed of the sensor's random numbers. Sample ``k`` draws from a generator seeded with
+        ``(seed, k)``, so the sequence does not depend on who asks or how often.
     """
 
     arm: TwoLinkArm
@@ -76,25 +82,67 @@ class Plant:
     v0: np.ndarray
     dist_amp: np.ndarray
     dist_omega: float
+    sensor: SensorConfig = SensorConfig()
+    seed: int = 0
 
     @classmethod
     def from_params(cls, p: Mapping[str, Any]) -> Plant:
         """From a checked plant_simulator parameter set."""
         arm = build_node_objects("plant_simulator", p)["plant"]
-        return cls(arm, period_ns(p["rate_hz"]), int(p["substeps"]),
+        sensor = SensorConfig(int(p["sensor.counts_per_revolution"]), float(p["sensor.noise_std"]),
+                              float(p["sensor.stamp_jitter"]))
+        per = period_ns(p["rate_hz"])
+        if not sensor.stamp_jitter < 0.5 * stamp_seconds(per):
+            raise FtcParameterError("sensor.stamp_jitter",
+                                    f"expected less than half the period "
+                                    f"({0.5 * stamp_seconds(per):g} s), got {sensor.stamp_jitter!r}")
+        return cls(arm, per, int(p["substeps"]),
                    np.asarray(p["initial_position"], float), np.asarray(p["initial_velocity"], float),
-                   np.asarray(p["disturbance.amplitude"], float), float(p["disturbance.frequency"]))
+                   np.asarray(p["disturbance.amplitude"], float), float(p["disturbance.frequency"]),
+                   sensor, int(p["sensor.seed"]))
+
+    def stamp_of(self, k: int) -> int:
+        """True sampling instant of sample ``k`` (ns): ``k T`` plus the jitter (none at k = 0)."""
+        nominal = k * self.period_ns
+        if self.sensor.stamp_jitter == 0.0 or k == 0:
+            return nominal
+        j = np.random.default_rng((self.seed, k, 0)).uniform(-1.0, 1.0)
+        return nominal + int(round(j * self.sensor.stamp_jitter * NS))
+
+    def measure(self, k: int, q: np.ndarray) -> np.ndarray:
+        """Measured position of sample ``k``: true + noise, then encoder quantization (rad)."""
+        s = self.sensor
+        if s.noise_std == 0.0 and s.counts_per_rev == 0:
+            return q
+        if s.noise_std > 0.0:
+            q = q + np.random.default_rng((self.seed, k, 1)).normal(0.0, s.noise_std, q.shape)
+        return quantize(q, s.counts_per_rev)
 
     def init(self) -> PlantState:
         """State at k = 0, t = 0."""
         return PlantState(0, 0, self.q0.copy(), self.v0.copy())
 
     def step(self, state: PlantState, tau: np.ndarray) -> PlantState:
-        """Integrate one period with ``tau`` (N·m, shape (n,)) held."""
+        """Integrate to the next sample with ``tau`` (N·m, shape (n,)) held (ZOH)."""
+        nxt = self.stamp_of(state.k + 1)
+        return self.advance(state, tau, nxt)
+
+    def advance(self, state: PlantState, tau: np.ndarray, stamp_ns: int, *,
+                k: int | None = None) -> PlantState:
+        """Integrate from ``state`` to ``stamp_ns`` with ``tau`` held.
+
+        The number of RK4 substeps scales with the length of the interval (at least one), so
+        the step stays near ``period / substeps``. ``k`` is the sample index of the result
+        (default ``state.k + 1``; a realtime plant splitting a period passes ``state.k``).
+        """
+        dt_ns = stamp_ns - state.stamp_ns
+        if dt_ns <= 0:
+            raise FtcParameterError("stamp", f"plant: cannot integrate backwards or by zero "
+                                             f"({state.stamp_ns} -> {stamp_ns} ns)")
+        nsub = max(1, int(round(self.substeps * dt_ns / self.period_ns)))
         q, v = self.arm.integrate(state.q, state.v, tau, stamp_seconds(state.stamp_ns),
-                                  stamp_seconds(self.period_ns), self.substeps,
-                                  self.dist_amp, self.dist_omega)
-        return PlantState(state.k + 1, state.stamp_ns + self.period_ns, q, v)
+                                  stamp_seconds(dt_ns), nsub, self.dist_amp, self.dist_omega)
+        return PlantState(state.k + 1 if k is None else k, stamp_ns, q, v)
 
     def disturbance(self, t: float) -> np.ndarray:
         """τ_d(t) (N·m)."""
@@ -161,7 +209,8 @@ def simulate(scenario: ScenarioFile, duration: float, *,
     progress : callable, optional
         Called with the fraction done, about 100 times.
     measure : callable, optional
-        ``measure(k, stamp_ns, q) -> q_meas`` sensor model; default: the exact position.
+        ``measure(k, stamp_ns, q) -> q_meas``, replacing the plant's sensor model
+        (:meth:`Plant.measure`, from the ``sensor.*`` parameters).
 
     Returns
     -------
@@ -196,7 +245,7 @@ def simulate(scenario: ScenarioFile, duration: float, *,
     every = max(1, steps // 100)
     for k in range(steps):
         t = stamp_seconds(state.stamp_ns)
-        qm = state.q if measure is None else measure(k, state.stamp_ns, state.q)
+        qm = plant.measure(k, state.q) if measure is None else measure(k, state.stamp_ns, state.q)
         obs = observer.init(t, qm) if obs is None else observer.step(obs, t, qm)
         qd, vd, ad = reference(t)
         vel = state.v if measured_velocity else obs.p2

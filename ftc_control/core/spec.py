@@ -111,10 +111,8 @@ class ParamSpec:
                 name, f"expected {'an integer' if integer else 'a number'}, got {value!r}")
         if integer and not isinstance(value, int):
             raise FtcParameterError(name, f"expected an integer, got {value!r}")
-        if not integer and isinstance(value, int):
-            raise FtcParameterError(
-                name, f"expected a double, got the integer {value!r}: write {value}.0 "
-                      f"(ROS 2 refuses an integer for a double parameter)")
+        # An integer for a double (``k1: [50, 50]``) is accepted and converted, here and in
+        # the nodes (ftc_control.nodes.params), although plain rclpy would refuse it.
         if not integer:
             value = float(value)
             if not math.isfinite(value):

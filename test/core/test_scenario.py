@@ -55,8 +55,8 @@ BAD = [
     ("ftc_controller:k3=[20.0, .nan]", "k3"),
     ("ftc_controller:law=pid", "law"),
     ("ftc_controller:law=fidc", "velocity_source"),
-    ("ftc_controller:boundary_layer=1", "boundary_layer"),   # an int where a double belongs
-    ("ftc_controller:k3=[20, 20]", "k3"),
+    ("ftc_controller:boundary_layer=-1", "boundary_layer"),
+    ("ftc_controller:k3=[20, \"x\"]", "k3"),
     ("velocity_observer:beta1=0.9", "beta1"),
     ("velocity_observer:l2=[500.0, 0.0]", "l2"),
     ("velocity_observer:observer_type=kalman", "observer_type"),
@@ -109,5 +109,9 @@ def test_overrides_round_trip(tmp_path: Path) -> None:
     assert all(p["rate_hz"] == 500.0 for p in sc.params.values())
     assert sc.params["ftc_controller"]["switching"] == "sat"
     assert sc.params["ftc_controller"]["reference.frequency"] == 0.5
+    # integers for doubles are converted (the nodes do the same; plain rclpy would refuse)
+    ints = load_scenario_with(scenario_path("oftc1"), ["rate_hz=500", "ftc_controller:k1=[40, 40]"])
+    assert ints.params["ftc_controller"]["rate_hz"] == 500.0
+    assert all(isinstance(x, float) for x in ints.params["ftc_controller"]["k1"])
     with pytest.raises(FtcParameterError, match="NAME=VALUE"):
         load_scenario_with(scenario_path("oftc1"), ["rate_hz"])

@@ -1,0 +1,233 @@
+"""FastSpinner and run_node: signals, raw bytes, parameter services while spinning."""
+from __future__ import annotations
+
+import os
+import select
+import signal
+import subprocess
+import sys
+import textwrap
+import time
+
+import pytest
+import rclpy
+from rclpy.context import Context
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.parameter_client import AsyncParameterClient
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import JointState
+
+from ftc_control.errors import FtcParameterError
+from ftc_control.nodes.joint_state import decode_joint_state, encode_joint_state
+from ftc_control.nodes.runtime import FastSpinner, run_node
+
+PROBE = textwrap.dedent("""
+    import sys
+    from rclpy.node import Node
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    from sensor_msgs.msg import JointState
+    from ftc_control.core.spec import ParamSpec, validate
+    from ftc_control.nodes.params import declare_table
+    from ftc_control.nodes.runtime import run_node
+
+    TABLE = (ParamSpec("gain", "double", 1.0, "a gain [1/s]", low=0.0, low_open=True),)
+    QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+
+    class Probe(Node):
+        def __init__(self, context):
+            super().__init__("runtime_probe", context=context)
+            self.binding = declare_table(self, TABLE, lambda v: validate(TABLE, v), self.applied)
+            self.pub = self.create_publisher(JointState, "/probe/out", QOS)
+            self.create_subscription(JointState, "/probe/in", self.pub.publish, QOS, raw=True)
+            self.create_timer(0.05, lambda: None)
+            print("ready", flush=True)
+
+        def applied(self, values):
+            print("applied", values["gain"], flush=True)
+
+        def before_shutdown(self):
+            self.pub.publish(b"\\x00\\x01\\x00\\x00" + bytes(32))
+            print("bye", self.context.ok(), flush=True)
+
+    sys.exit(run_node(Probe, sys.argv[1:]))
+""")
+
+
+def _env(domain: int) -> dict:
+    return dict(os.environ, ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+
+
+def _start_probe(domain: int, *args: str) -> subprocess.Popen:
+    proc = subprocess.Popen([sys.executable, "-c", PROBE, *args], env=_env(domain),
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    assert _read_line(proc, 20.0) == "ready"
+    return proc
+
+
+def _read_line(proc: subprocess.Popen, timeout: float) -> str:
+    ready, _, _ = select.select([proc.stdout], [], [], timeout)
+    if not ready:
+        proc.kill()
+        raise AssertionError(f"no output within {timeout} s; stderr: {proc.stderr.read()}")
+    return proc.stdout.readline().strip()
+
+
+def _cpu_seconds(pid: int) -> float:
+    with open(f"/proc/{pid}/stat") as f:
+        fields = f.read().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+@pytest.mark.parametrize("sig, domain", [(signal.SIGINT, 133), (signal.SIGTERM, 134)])
+def test_signal_ends_node_with_status_0_within_2_s(sig, domain) -> None:
+    proc = _start_probe(domain)
+    try:
+        time.sleep(0.3)
+        cpu0 = _cpu_seconds(proc.pid)
+        time.sleep(1.0)
+        idle_cpu = _cpu_seconds(proc.pid) - cpu0
+        t0 = time.monotonic()
+        proc.send_signal(sig)
+        rc = proc.wait(timeout=5)
+        elapsed = time.monotonic() - t0
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    out = proc.stdout.read()
+    assert rc == 0, proc.stderr.read()
+    assert elapsed < 2.0
+    assert "bye True" in out  # before_shutdown ran while the context was still alive
+    assert idle_cpu < 0.2, f"idle node used {idle_cpu:.2f} s CPU in 1 s (busy spinning?)"
+
+
+def _context(domain: int) -> Context:
+    ctx = Context()
+    rclpy.init(context=ctx, domain_id=domain)
+    return ctx
+
+
+QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+
+
+def _spin_until(spinner: FastSpinner, cond, timeout: float, step=None) -> bool:
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        if cond():
+            return True
+        if step is not None:
+            step()
+        spinner.spin_once(timeout_sec=0.05)
+    return cond()
+
+
+def test_raw_subscription_gets_exact_bytes_in_process() -> None:
+    ctx = _context(135)
+    node = Node("raw_probe", context=ctx)
+    spinner = FastSpinner(node)
+    got: list[bytes] = []
+    spinner.add_raw_subscription("/raw_topic", JointState, got.append, QOS)
+    pub = node.create_publisher(JointState, "/raw_topic", QOS)
+    payloads = [encode_joint_state(i, "f", ["a", "b"], [i, 2.0], [], [3.0, i]) for i in range(20)]
+    try:
+        assert _spin_until(spinner, lambda: pub.get_subscription_count() > 0, 5.0)
+        for i, data in enumerate(payloads):  # one at a time: KEEP_LAST 10 would drop a burst
+            pub.publish(data)
+            assert _spin_until(spinner, lambda: len(got) > i, 5.0)
+        assert all(type(g) is bytes for g in got)
+        assert got == payloads
+    finally:
+        spinner.shutdown()
+        node.destroy_node()
+        rclpy.try_shutdown(context=ctx)
+
+
+def test_raw_bytes_through_another_process_and_live_parameter_set() -> None:
+    proc = _start_probe(136)
+    ctx = _context(136)
+    node = Node("tester", context=ctx)
+    spinner = FastSpinner(node)
+    got: list[bytes] = []
+    spinner.add_raw_subscription("/probe/out", JointState, got.append, QOS)
+    pub = node.create_publisher(JointState, "/probe/in", QOS)
+    try:
+        # raw bytes survive a hop through the probe's FastSpinner unchanged
+        assert _spin_until(spinner, lambda: pub.get_subscription_count() > 0
+                           and node.count_publishers("/probe/out") > 0, 10.0)
+        data = encode_joint_state(42, "", ["joint1", "joint2"], [0.5, -0.5], [1.0, 2.0], [])
+        assert _spin_until(spinner, lambda: data in got, 10.0, step=lambda: pub.publish(data))
+        assert decode_joint_state(got[-1]).position.tolist() == [0.5, -0.5]
+
+        # parameter services are served while the probe spins
+        client = AsyncParameterClient(node, "runtime_probe")
+        assert client.wait_for_services(timeout_sec=10.0)
+        future = client.set_parameters([Parameter("gain", value=2.5)])
+        spinner.spin_until_future_complete(future, timeout_sec=10.0)
+        (result,) = future.result().results
+        assert result.successful, result.reason
+        assert _read_line(proc, 5.0) == "applied 2.5"
+
+        future = client.set_parameters([Parameter("gain", value=-1.0)])
+        spinner.spin_until_future_complete(future, timeout_sec=10.0)
+        (result,) = future.result().results
+        assert not result.successful and "gain" in result.reason
+
+        future = client.get_parameters(["gain"])
+        spinner.spin_until_future_complete(future, timeout_sec=10.0)
+        assert future.result().values[0].double_value == 2.5
+    finally:
+        spinner.shutdown()
+        node.destroy_node()
+        rclpy.try_shutdown(context=ctx)
+        proc.send_signal(signal.SIGTERM)
+        assert proc.wait(timeout=5) == 0
+
+
+def test_spinner_runs_timers_and_wakes_for_new_entities() -> None:
+    ctx = _context(137)
+    node = Node("timer_probe", context=ctx)
+    spinner = FastSpinner(node)
+    ticks: list[float] = []
+    try:
+        node.create_timer(0.01, lambda: ticks.append(time.monotonic()))
+        assert _spin_until(spinner, lambda: len(ticks) >= 5, 5.0)
+        late: list[int] = []
+        node.create_timer(0.01, lambda: late.append(1))  # created after the wait set was built
+        assert _spin_until(spinner, lambda: len(late) >= 3, 5.0)
+    finally:
+        spinner.shutdown()
+        node.destroy_node()
+        rclpy.try_shutdown(context=ctx)
+
+
+def test_build_error_exits_2_with_message(monkeypatch, capsys) -> None:
+    monkeypatch.setenv("ROS_DOMAIN_ID", "138")
+
+    def build(context):
+        raise FtcParameterError("gains.alpha", "expected a value in (0, 1), got 1.5")
+    assert run_node(build, []) == 2
+    assert "error: parameter 'gains.alpha': expected a value in (0, 1), got 1.5" in (
+        capsys.readouterr().err)
+
+
+def test_mixed_type_list_in_params_file_exits_2_with_hint(monkeypatch, capsys, tmp_path) -> None:
+    monkeypatch.setenv("ROS_DOMAIN_ID", "139")
+    path = tmp_path / "p.yaml"
+    path.write_text("probe:\n  ros__parameters:\n    max_effort: [1, 2.5]\n")
+    built = []
+    rc = run_node(lambda ctx: built.append(Node("probe", context=ctx)) or built[-1],
+                  ["--ros-args", "--params-file", str(path)])
+    assert rc == 2
+    err = capsys.readouterr().err
+    assert "error: invalid --ros-args" in err and "write 1.0, not 1" in err
+
+
+def test_table_error_at_startup_in_a_process() -> None:
+    proc = subprocess.Popen([sys.executable, "-c", PROBE, "--ros-args", "-p", "gain:=-2.0"],
+                            env=_env(133), stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True)
+    out, err = proc.communicate(timeout=20)
+    assert proc.returncode == 2
+    assert "error: parameter 'gain': expected a value in (0, inf), got -2.0" in err
+    assert "ready" not in out
+
