@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import fcntl
 import os
+import sys
 from pathlib import Path
 from typing import Iterator
 
@@ -17,6 +18,7 @@ os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
 os.environ.setdefault("MPLBACKEND", "Agg")
 
 REPO = Path(__file__).resolve().parent
+sys.path.insert(0, str(REPO / "test"))  # test helpers: import ftc_testing.<module>
 SHARED_DATA = Path(os.environ.get("FTC_SHARED_DATA", REPO.parent / "shared" / "data"))
 _LOCK_DIR = Path(os.environ.get("FTC_DOMAIN_LOCK_DIR", "/tmp/ftc_control_domains"))
 _FIRST, _LAST = 20, 99  # domain ids handed out to tests

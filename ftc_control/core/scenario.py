@@ -86,6 +86,11 @@ PLANT = SHARED + _model_rows("model", PAPER_ACTUAL, "actual plant") + [
     ParamSpec("command_timeout", "double", 0.05,
               "realtime mode: apply zero torque when the newest command is older than this (s)",
               low=0.0, low_open=True),
+    ParamSpec("wait_for_subscribers", "int", 0,
+              "hold the first sample until /joint_states and /plant/ground_truth each have at "
+              "least this many subscribers and the torque topic a publisher (1 for a complete "
+              "bag)", low=0,
+              read_only=True),
     ParamSpec("max_duration", "double", 0.0,
               "stop (and exit) after this much simulated time (s); 0 runs until stopped", low=0.0),
     ParamSpec("sensor.counts_per_revolution", "int", 0,
@@ -101,23 +106,36 @@ PLANT = SHARED + _model_rows("model", PAPER_ACTUAL, "actual plant") + [
 ]
 
 OBSERVER = SHARED + _model_rows("nominal_model", PAPER_ESTIMATED,
-                                "observer's nominal model") + [
+                                "observer's nominal model (finite_time, sliding_mode)") + [
     ParamSpec("observer_type", "string", "finite_time",
-              "finite_time: observer (27); sliding_mode: observer (43); model_free: F̂ = 0",
+              "finite_time: observer (27) with the nominal model; sliding_mode: observer (43) "
+              "with the nominal model; model_free: F̂ = 0, any number of joints, implicit "
+              "discretization (docs/observer_tuning.md)",
               choices=OBSERVER_TYPES, read_only=True),
-    ParamSpec("l1", "double_array", [30.0, 50.0], "diagonal of L1 of (27)/(43) (1/s^(1-β1)·...)",
-              low=0.0, low_open=True, length=_J),
-    ParamSpec("l2", "double_array", [500.0, 800.0], "diagonal of L2 of (27)", low=0.0,
+    ParamSpec("l1", "double_array", [30.0, 50.0], "diagonal of L1 of (27)/(43)", low=0.0,
               low_open=True, length=_J),
-    ParamSpec("l3", "double_array", [30.0, 20.0], "diagonal of L3 of (43) (rad/s²)", low=0.0,
-              low_open=True, length=_J),
+    ParamSpec("l2", "double_array", [500.0, 800.0],
+              "diagonal of L2 of (27); for model_free the gain of the p̂2 correction (L2 of "
+              "(27), or L3 of (43) when beta2 = 0)", low=0.0, low_open=True, length=_J),
+    ParamSpec("l3", "double_array", [30.0, 20.0],
+              "diagonal of L3 of (43) (sliding_mode, rad/s²); for model_free with order 2 the "
+              "gain of the third state", low=0.0, low_open=True, length=_J),
     ParamSpec("beta1", "double", 0.7, "β1 of (27)/(43); (27) needs β1 = (1 + β2)/2", low=0.0,
-              high=1.0, low_open=True, high_open=True),
-    ParamSpec("beta2", "double", 0.4, "β2 of (27)", low=0.0, high=1.0, low_open=True,
-              high_open=True),
+              high=1.0, low_open=True),
+    ParamSpec("beta2", "double", 0.4, "β2 of (27); model_free: 0 means the sgn of (43)",
+              low=0.0, high=1.0),
+    ParamSpec("beta3", "double", 0.0, "model_free, order 2: exponent of the third state",
+              low=0.0, high=1.0),
+    ParamSpec("order", "int", 1, "model_free: 1 (p̂1, p̂2) or 2 (adds an acceleration state)",
+              low=1, high=2, read_only=True),
+    ParamSpec("accel_bound", "double_array", [0.0, 0.0],
+              "model_free: if > 0, the joint's gains follow Levant's rule from this bound on "
+              "|q̈| (order 1) or |d³q/dt³| (order 2) and override l1, l2, l3", low=0.0,
+              length=_J),
     ParamSpec("boundary_layer", "double", 0.0,
               "δ of (48) replacing sgn in (43) (rad); 0 keeps sgn", low=0.0),
-    ParamSpec("substeps", "int", 10, "RK4 substeps per sample interval", low=1, high=10000),
+    ParamSpec("substeps", "int", 10, "RK4 substeps per sample interval (finite_time, "
+              "sliding_mode)", low=1, high=10000),
     ParamSpec("max_gap", "double", 0.5,
               "a step longer than this (s) resets the estimator with a warning", low=0.0,
               low_open=True),
@@ -223,6 +241,34 @@ def observer_config(p: Mapping[str, Any]) -> ObserverConfig:
                           boundary_layer=p["boundary_layer"], substeps=p["substeps"])
 
 
+def differentiator_config(p: Mapping[str, Any]) -> Any:
+    """DifferentiatorConfig of the model-free observer from checked velocity_observer params.
+
+    Joints with ``accel_bound > 0`` take Levant's gains from the bound
+    (:func:`ftc_control.core.differentiator.gains_for_bound`); the others use l1, l2 (, l3).
+    """
+    from ftc_control.core.differentiator import DifferentiatorConfig, gains_for_bound
+
+    order = int(p["order"])
+    l1 = np.array(p["l1"], dtype=float)
+    l2 = np.array(p["l2"], dtype=float)
+    l3 = np.array(p["l3"], dtype=float)
+    bound = np.array(p["accel_bound"], dtype=float)
+    if np.any(bound > 0):
+        rule = gains_for_bound(np.where(bound > 0, bound, 1.0), l1.size, order=order)
+        use = bound > 0
+        l1 = np.where(use, rule.l1, l1)
+        l2 = np.where(use, rule.l2, l2)
+        if order == 2:
+            l3 = np.where(use, rule.l3, l3)
+        if order == 1 and (p["beta1"], p["beta2"]) != (0.5, 0.0):
+            raise FtcParameterError("accel_bound", "Levant's rule holds for the super-twisting "
+                                                   "exponents: set beta1: 0.5, beta2: 0.0")
+    if order == 2:
+        return DifferentiatorConfig(l1, l2, l3, p["beta1"], p["beta2"], p["beta3"])
+    return DifferentiatorConfig(l1, l2, None, p["beta1"], p["beta2"])
+
+
 def reference_of(p: Mapping[str, Any]) -> SineReference:
     """The controller's reference trajectory."""
     return SineReference(p["reference.amplitude"], p["reference.frequency"],
@@ -238,6 +284,8 @@ def build_node_objects(node: str, p: Mapping[str, Any]) -> dict[str, Any]:
         if p["observer_type"] != "model_free":
             out["observer"] = observer_config(p)
             out["nominal"] = _arm(p, "nominal_model")
+        else:
+            out["differentiator"] = differentiator_config(p)
         return out
     if node == "ftc_controller":
         cfg = controller_config(p)

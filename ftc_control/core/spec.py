@@ -168,7 +168,11 @@ def validate(table: Sequence[ParamSpec], values: Mapping[str, Any],
         if spec.name in values:
             out[spec.name] = spec.check(values[spec.name], n_joints)
         elif spec.default is not None:
-            out[spec.name] = spec.check(spec.default, n_joints)
+            default = spec.default
+            if spec.length == -1 and n_joints is not None and len(default) != n_joints:
+                # per-joint defaults are written for the two-link arm; repeat them for n joints
+                default = [default[i % len(default)] for i in range(n_joints)]
+            out[spec.name] = spec.check(default, n_joints)
         else:
             raise FtcParameterError(spec.name, "required, but not given")
     return out

@@ -1,0 +1,118 @@
+"""Pieces shared by the three control nodes: QoS, input checks, throttled warnings.
+
+Nothing here computes control: the nodes hand arrays to :mod:`ftc_control.core`.
+"""
+from __future__ import annotations
+
+import time
+from typing import Any, Callable, Sequence
+
+import numpy as np
+from rclpy.node import Node
+from rclpy.qos import (HistoryPolicy, QoSProfile, ReliabilityPolicy, DurabilityPolicy,
+                       qos_profile_sensor_data)
+
+from ftc_control.core.scenario import validate_node
+from ftc_control.errors import FtcInputError
+from ftc_control.nodes.joint_state import JointSelector, JointStateArrays, decode_joint_state
+from ftc_control.nodes.params import ParameterBinding, declare_table
+
+#: Reliable, volatile, deep enough that a burst is never dropped: the lockstep topics.
+RELIABLE = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
+                      reliability=ReliabilityPolicy.RELIABLE,
+                      durability=DurabilityPolicy.VOLATILE)
+#: Best effort accepts reliable and best-effort publishers (joint_state_broadcaster, bags).
+SENSOR = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=qos_profile_sensor_data.depth,
+                    reliability=ReliabilityPolicy.BEST_EFFORT,
+                    durability=DurabilityPolicy.VOLATILE)
+
+
+def input_qos(timing_mode: str) -> QoSProfile:
+    """QoS for measurement subscriptions: reliable in lockstep, sensor-data otherwise."""
+    return RELIABLE if timing_mode == "lockstep" else SENSOR
+
+
+class Throttle:
+    """Warnings at most once per ``period`` seconds per key, with a count of the ones held back."""
+
+    def __init__(self, node: Node, period: float = 2.0) -> None:
+        self._log = node.get_logger()
+        self._period = period
+        self._last: dict[str, float] = {}
+        self._held: dict[str, int] = {}
+
+    def warn(self, key: str, message: str) -> None:
+        """Log ``message`` unless ``key`` was logged less than ``period`` ago."""
+        now = time.monotonic()
+        if now - self._last.get(key, -1e9) >= self._period:
+            held = self._held.pop(key, 0)
+            suffix = f" ({held} more like this since the last warning)" if held else ""
+            self._log.warning(message + suffix)
+            self._last[key] = now
+        else:
+            self._held[key] = self._held.get(key, 0) + 1
+
+
+def decode_positions(data: bytes, selector: JointSelector, *, need_velocity: bool = False
+                     ) -> tuple[JointStateArrays, np.ndarray, np.ndarray | None]:
+    """Decode a JointState and pick the node's joints; raise FtcInputError when unusable.
+
+    Returns
+    -------
+    msg : JointStateArrays
+    q : ndarray, shape (n,)
+        Positions of the selected joints (rad), finite.
+    v : ndarray or None
+        Velocities of the selected joints when ``need_velocity`` (rad/s), finite.
+    """
+    msg = decode_joint_state(data)
+    q = selector.select(msg, "position")
+    if q is None:
+        raise FtcInputError(f"JointState has no positions (names {list(msg.names)})")
+    if not np.all(np.isfinite(q)):
+        raise FtcInputError(f"JointState has non-finite positions {q.tolist()} for "
+                            f"{list(selector.wanted)}")
+    v = None
+    if need_velocity:
+        v = selector.select(msg, "velocity")
+        if v is None:
+            raise FtcInputError("JointState has no velocities, but this controller uses the "
+                                "measured velocity (set publish_velocity: true on the plant)")
+        if not np.all(np.isfinite(v)):
+            raise FtcInputError(f"JointState has non-finite velocities {v.tolist()}")
+    return msg, np.array(q, dtype=float), None if v is None else np.array(v, dtype=float)
+
+
+def bind_parameters(node: Node, name: str, build: Callable[[dict[str, Any]], Any],
+                    apply: Callable[[Any], None] | None = None) -> ParameterBinding:
+    """Declare the node's table of :mod:`ftc_control.core.scenario`; validate whole sets.
+
+    ``build(checked_values) -> object`` turns a checked set into what the node works with; a
+    live change is validated (table, then ``build``) before anything is applied.
+    """
+    from ftc_control.core.scenario import TABLES
+
+    def validator(values: dict[str, Any]) -> Any:
+        return build(validate_node(name, values))
+
+    # /** keys of a scenario file reach every node: only names no node knows are typos
+    known = {s.name for table in TABLES.values() for s in table}
+    overrides = getattr(node, "_parameter_overrides", {})
+    strangers = sorted(k for k in overrides if k not in known and k != "use_sim_time"
+                       and not k.startswith("qos_overrides."))
+    if strangers:
+        node.get_logger().warning(
+            f"ignoring unknown parameters {', '.join(strangers)} (a typo in the params file?)")
+    return declare_table(node, TABLES[name], validator, apply, unknown="ignore")
+
+
+def finite_or_zero(values: np.ndarray) -> tuple[np.ndarray, bool]:
+    """``values`` if all finite, else zeros; and whether it was finite."""
+    if np.all(np.isfinite(values)):
+        return values, True
+    return np.zeros_like(values), False
+
+
+def names_tuple(names: Sequence[str]) -> tuple[str, ...]:
+    """Names as a tuple (the selector caches by tuple)."""
+    return tuple(str(n) for n in names)

@@ -1,0 +1,276 @@
+"""plant_simulator: the two-link arm of eq. (49), integrated in time, as a ROS 2 node.
+
+Publishes ``/joint_states`` (measured position; velocity and effort only when asked),
+``/plant/ground_truth`` (true position, velocity, applied torque) and, in lockstep mode,
+``/clock``; subscribes to ``/ftc_controller/torque``.
+
+Timing modes (parameter ``timing_mode``):
+
+lockstep
+    The plant publishes sample ``k`` and integrates to ``k + 1`` only when the torque whose
+    ``header.stamp`` equals sample ``k``'s stamp has arrived. Nothing waits on the wall clock,
+    so the trajectory equals ``ftc sim`` for the same file. Until the first answer arrives,
+    sample 0 is re-sent every ``0.2 s`` (the other nodes may start later); the observer and
+    controller answer repeats idempotently.
+realtime
+    A wall-clock timer at ``rate_hz`` advances the plant one period per tick, applying the
+    newest torque (zero-order hold). A torque that answers sample ``k`` takes effect from the
+    moment it arrived within the period ``[t_k, t_k+1)`` (the period is split there), so the
+    measured loop latency acts on the plant as it would on hardware. A command older than
+    ``command_timeout`` is replaced by zero torque, with a warning. Loop latency statistics are
+    published on ``/plant/loop_latency`` (std_msgs/Float64MultiArray: p50 s, p99 s, share of
+    late periods, count) once a second and logged at exit.
+"""
+from __future__ import annotations
+
+import sys
+import time
+from typing import Any, Sequence
+
+import numpy as np
+from rclpy.context import Context
+from rclpy.node import Node
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
+
+from ftc_control.core.simulate import Plant, PlantState, stamp_seconds
+from ftc_control.errors import FtcInputError
+from ftc_control.nodes.common import RELIABLE, Throttle, bind_parameters, input_qos
+from ftc_control.nodes.joint_state import (JointSelector, JointStateEncoder, decode_joint_state,
+                                           encode_clock, encode_float64_multi_array)
+from ftc_control.nodes.runtime import run_node
+
+RESEND_PERIOD = 0.2
+
+
+class PlantSimulator(Node):
+    """The plant node; the numerics are :class:`ftc_control.core.simulate.Plant`."""
+
+    def __init__(self, *, context: Context | None = None, cli_args: Sequence[str] | None = None
+                 ) -> None:
+        super().__init__("plant_simulator", context=context, cli_args=cli_args)
+        self.params = bind_parameters(self, "plant_simulator", self._build, self._apply)
+        self.p: dict[str, Any] = dict(self.params.values)
+        self.plant: Plant = self.params.current
+        self.joints = list(self.p["joints"])
+        self.lockstep = self.p["timing_mode"] == "lockstep"
+        self.selector = JointSelector(self.joints)
+        self.encoder = JointStateEncoder(self.joints)
+        self.warn = Throttle(self)
+        self.empty = np.empty(0)
+        self.state: PlantState = self.plant.init()
+        self.tau = np.zeros(len(self.joints))
+        self.tau_stamp: int | None = None        # stamp of the command being applied
+        self.max_stamp = (int(round(self.p["max_duration"] * 1e9))
+                          if self.p["max_duration"] > 0 else None)
+        self.done = False
+
+        self.pub_js = self.create_publisher(JointState, "joint_states", RELIABLE)
+        self.pub_gt = self.create_publisher(JointState, "plant/ground_truth", RELIABLE)
+        self.pub_clock = self.create_publisher(Clock, "/clock", RELIABLE) if self.lockstep else None
+        self.sub_tau = self.create_subscription(
+            JointState, "ftc_controller/torque", self._on_torque,
+            RELIABLE if self.lockstep else input_qos("realtime"), raw=True)
+        self.started = False
+        self.latencies: list[float] = []
+        self.torques_received = 0
+        self.timeouts = 0
+        self.late = 0
+        self.periods = 0
+        self.pending: tuple[int, np.ndarray, float] | None = None   # realtime: newest answer
+        self.published_wall: dict[int, float] = {}
+        if self.lockstep:
+            self.answered = False
+            self.resend = self.create_timer(RESEND_PERIOD, self._resend)
+        else:
+            self.pub_lat = self.create_publisher(Float64MultiArray, "plant/loop_latency", 10)
+            self.period_s = stamp_seconds(self.plant.period_ns)
+            self.timer = self.create_timer(self.period_s, self._tick)
+            self.create_timer(1.0, self._publish_latency)
+        self.get_logger().info(
+            f"plant_simulator: {self.p['scenario']}, {self.p['timing_mode']} at "
+            f"{self.p['rate_hz']:g} Hz, {self.plant.substeps} RK4 substeps, joints {self.joints}")
+        if self._ready():
+            self._publish_state()
+
+    def _ready(self) -> bool:
+        """Lockstep: are the publishers subscribed as ``wait_for_subscribers`` asks?"""
+        need = int(self.p["wait_for_subscribers"])
+        if need == 0 or self.started:
+            return True
+        self.started = (all(pub.get_subscription_count() >= need
+                            for pub in (self.pub_js, self.pub_gt))
+                        and self.sub_tau.get_publisher_count() >= 1)
+        return self.started
+
+    # --- parameters ---------------------------------------------------------------------
+    @staticmethod
+    def _build(p: dict[str, Any]) -> Plant:
+        return Plant.from_params(p)
+
+    def _apply(self, plant: Plant) -> None:
+        """Live change (disturbance, timeouts): keep the state, swap the model object."""
+        self.plant = plant
+        self.p = dict(self.params.values)
+
+    # --- publishing ---------------------------------------------------------------------
+    def _publish_state(self) -> None:
+        st = self.state
+        s = st.stamp_ns
+        q_meas = self.plant.measure(st.k, st.q)
+        vel = st.v if self.p["publish_velocity"] else self.empty
+        eff = self.tau if self.p["publish_effort"] else self.empty
+        self.published_wall[s] = time.perf_counter()
+        if len(self.published_wall) > 64:
+            self.published_wall.pop(next(iter(self.published_wall)))
+        # the measurement first: it starts the critical path of the loop
+        self.pub_js.publish(self.encoder.encode(s, q_meas, vel, eff))
+        if self.pub_clock is not None:
+            self.pub_clock.publish(encode_clock(s))
+        self.pub_gt.publish(self.encoder.encode(s, st.q, st.v, self.tau))
+
+    def _finish_if_done(self) -> bool:
+        if self.max_stamp is not None and self.state.stamp_ns >= self.max_stamp:
+            if not self.done:
+                self.done = True
+                rate = ""
+                if self.lockstep and self.answered:
+                    t0, k0 = self.wall_start
+                    wall = time.perf_counter() - t0
+                    rate = (f", {(self.state.k - k0) / wall:.0f} steps/s, real-time factor "
+                            f"{stamp_seconds(self.state.stamp_ns) / wall:.2f}")
+                self.get_logger().info(
+                    f"plant_simulator: reached max_duration {self.p['max_duration']:g} s "
+                    f"({self.state.k} steps{rate}); shutting down")
+                self.before_shutdown()
+                self.context.try_shutdown()
+            return True
+        return False
+
+    # --- torque -------------------------------------------------------------------------
+    def _decode_torque(self, data: bytes) -> tuple[int, np.ndarray] | None:
+        try:
+            msg = decode_joint_state(data)
+            tau = self.selector.select(msg, "effort")
+        except FtcInputError as exc:
+            self.warn.warn("torque", f"ignoring torque message: {exc}")
+            return None
+        if tau is None or not np.all(np.isfinite(tau)):
+            self.warn.warn("torque", f"ignoring torque message without finite efforts for "
+                                     f"{self.joints}: {None if tau is None else tau.tolist()}")
+            return None
+        return msg.stamp_ns, np.array(tau, dtype=float)
+
+    def _on_torque(self, data: bytes) -> None:
+        got = self._decode_torque(data)
+        if got is None or self.done:
+            return
+        stamp, tau = got
+        self.torques_received += 1
+        if self.lockstep:
+            if stamp != self.state.stamp_ns:
+                return  # an answer to a repeat we already advanced past
+            if not self.answered:
+                self.answered = True
+                self.wall_start = (time.perf_counter(), self.state.k)
+            self.tau = tau
+            self.tau_stamp = stamp
+            if self._finish_if_done():
+                return
+            self.state = self.plant.step(self.state, tau)
+            self._publish_state()
+        else:
+            sent = self.published_wall.get(stamp)
+            now = time.perf_counter()
+            if sent is not None:
+                self.latencies.append(now - sent)
+                if len(self.latencies) > 200_000:
+                    del self.latencies[:100_000]
+            if stamp == self.state.stamp_ns:
+                self.pending = (stamp, tau, now)
+            elif self.tau_stamp is None or stamp > self.tau_stamp:
+                self.tau, self.tau_stamp = tau, stamp   # late answer: use it from now on
+
+    def _resend(self) -> None:
+        if self.answered:
+            self.resend.cancel()
+            return
+        if self._ready():
+            self._publish_state()
+        else:
+            self.warn.warn("wait", "plant_simulator: waiting for subscribers "
+                                   f"(wait_for_subscribers = {self.p['wait_for_subscribers']})")
+
+    # --- realtime -----------------------------------------------------------------------
+    def _tick(self) -> None:
+        if self.done or self._finish_if_done():
+            return
+        if not self._ready():   # wait_for_subscribers: the clock starts once all are there
+            return
+        st = self.state
+        nxt = self.plant.stamp_of(st.k + 1)
+        self.periods += 1
+        if self.pending is not None and self.pending[0] == st.stamp_ns:
+            _, tau_new, arrived = self.pending
+            sent = self.published_wall.get(st.stamp_ns, arrived)
+            frac = min(max((arrived - sent) / self.period_s, 0.0), 1.0)
+            split = st.stamp_ns + int(round(frac * (nxt - st.stamp_ns)))
+            if split > st.stamp_ns:
+                st = self.plant.advance(st, self._timed_out_or(self.tau), split, k=st.k)
+            self.tau, self.tau_stamp = tau_new, self.pending[0]
+            if split < nxt:
+                st = self.plant.advance(st, self.tau, nxt, k=self.state.k + 1)
+            else:
+                st = st._replace(k=self.state.k + 1)
+        else:
+            self.late += 1
+            st = self.plant.advance(st, self._timed_out_or(self.tau), nxt)
+        self.pending = None
+        self.state = st
+        self._publish_state()
+
+    def _timed_out_or(self, tau: np.ndarray) -> np.ndarray:
+        age = (stamp_seconds(self.state.stamp_ns - self.tau_stamp)
+               if self.tau_stamp is not None else float("inf"))
+        if age > self.p["command_timeout"]:
+            self.timeouts += 1
+            if self.tau_stamp is not None or self.state.k * self.period_s > self.p["command_timeout"]:
+                self.warn.warn("timeout", f"no torque command for {age:.3f} s (> command_timeout "
+                                          f"{self.p['command_timeout']:g} s): applying zero torque")
+            return np.zeros_like(tau)
+        return tau
+
+    def latency_stats(self) -> dict[str, float]:
+        """p50/p99 of state-to-torque latency (s), share of late periods, count."""
+        lat = np.asarray(self.latencies)
+        if lat.size == 0:
+            return {"p50_s": float("nan"), "p99_s": float("nan"),
+                    "late_share": float("nan"), "count": 0.0}
+        return {"p50_s": float(np.percentile(lat, 50)), "p99_s": float(np.percentile(lat, 99)),
+                "late_share": self.late / max(self.periods, 1), "count": float(lat.size)}
+
+    def _publish_latency(self) -> None:
+        s = self.latency_stats()
+        self.pub_lat.publish(encode_float64_multi_array(
+            [s["p50_s"], s["p99_s"], s["late_share"], s["count"]]))
+
+    def before_shutdown(self) -> None:
+        """Log the loop statistics of a realtime run (once)."""
+        if not self.lockstep and not getattr(self, "_logged", False):
+            self._logged = True
+            s = self.latency_stats()
+            self.get_logger().info(
+                f"loop latency p50 {1e3 * s['p50_s']:.3f} ms, p99 {1e3 * s['p99_s']:.3f} ms, "
+                f"late periods {100 * s['late_share']:.2f} % of {self.periods}; "
+                f"{self.torques_received} torque commands received, {self.timeouts} periods "
+                f"with zero torque after command_timeout")
+
+
+def main(args: Sequence[str] | None = None) -> int:
+    """Entry point of ``plant_simulator``."""
+    return run_node(lambda ctx: PlantSimulator(context=ctx), args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

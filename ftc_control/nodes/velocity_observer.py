@@ -1,0 +1,180 @@
+"""velocity_observer: joint velocities from joint positions, as a ROS 2 node.
+
+Subscribes to ``/joint_states`` (any robot's: the ``joints`` parameter picks and orders the
+joints by name out of a larger message) and, for the model-based observers, to
+``/ftc_controller/torque``; publishes ``/velocity_observer/joint_states`` with the selected
+names, the measurement's stamp, the estimated positions p̂1 and velocities p̂2.
+
+Observers (``observer_type``):
+
+finite_time
+    (27) with F̂ = U = M0(q)^-1 (τ - h0(q, p̂2)) from the torque command and the nominal model.
+sliding_mode
+    (43), likewise.
+model_free
+    F̂ = 0 for any robot, any number of joints: :mod:`ftc_control.core.differentiator`.
+
+Time base: the step is taken from header stamps (receive time when a stamp is zero). A repeat
+of the last stamp re-sends the last estimate (the lockstep plant re-sends sample 0 until it is
+answered). A stamp that goes backwards (a bag that loops, a simulator reset) or a gap longer
+than ``max_gap`` resets the estimator with a warning; a non-finite position is skipped.
+"""
+from __future__ import annotations
+
+import sys
+from typing import Any, Sequence
+
+import numpy as np
+from rclpy.context import Context
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+
+from ftc_control.core import differentiator as dif
+from ftc_control.core import timebase as tb
+from ftc_control.core.observe import VelocityObserver, commanded_acceleration
+from ftc_control.core.scenario import build_node_objects
+from ftc_control.errors import FtcInputError
+from ftc_control.nodes.common import RELIABLE, Throttle, bind_parameters, input_qos
+from ftc_control.nodes.joint_state import JointSelector, JointStateEncoder, decode_joint_state
+from ftc_control.nodes.runtime import run_node
+
+
+class Estimator:
+    """The node's core objects for one parameter set (model-based or model-free)."""
+
+    def __init__(self, p: dict[str, Any]) -> None:
+        objs = build_node_objects("velocity_observer", p)
+        self.p = p
+        self.model_free = "differentiator" in objs
+        self.diff: dif.DifferentiatorConfig | None = objs.get("differentiator")
+        self.observer = VelocityObserver(objs["observer"]) if "observer" in objs else None
+        self.nominal = objs.get("nominal")
+        self.timebase = tb.TimebaseConfig(float(p["max_gap"]))
+
+
+class VelocityObserverNode(Node):
+    """The observer node; the numerics are in :mod:`ftc_control.core`."""
+
+    def __init__(self, *, context: Context | None = None, cli_args: Sequence[str] | None = None
+                 ) -> None:
+        super().__init__("velocity_observer", context=context, cli_args=cli_args)
+        self.params = bind_parameters(self, "velocity_observer", Estimator, self._apply)
+        self.est: Estimator = self.params.current
+        p = self.params.values
+        self.joints = list(p["joints"])
+        self.lockstep = p["timing_mode"] == "lockstep"
+        self.selector = JointSelector(self.joints)
+        self.encoder = JointStateEncoder(self.joints)
+        self.warn = Throttle(self)
+        self.tb_state = tb.initial()
+        self.obs_state: Any = None       # ObserverState or differentiator state
+        self.last_stamp: int | None = None
+        self.last_q: np.ndarray | None = None
+        self.last_out: bytes | None = None
+        self.u_stamp: int | None = None       # stamp of the torque that gave the held U
+        self.held: bytes | None = None        # lockstep: a sample waiting for that torque
+        self.pub = self.create_publisher(JointState, "~/joint_states", RELIABLE)
+        self.create_subscription(JointState, "joint_states", self._on_joint_states,
+                                 input_qos(p["timing_mode"]), raw=True)
+        if not self.est.model_free:
+            self.create_subscription(JointState, "ftc_controller/torque", self._on_torque,
+                                     input_qos(p["timing_mode"]), raw=True)
+        self.get_logger().info(
+            f"velocity_observer: {p['observer_type']} for joints {self.joints}, "
+            f"{p['timing_mode']}")
+
+    def _apply(self, est: Estimator) -> None:
+        """Live gains: keep the estimate, use the new gains from the next sample on."""
+        self.est = est
+
+    def _reset(self, t: float, q: np.ndarray) -> None:
+        if self.est.model_free:
+            order = self.est.diff.order if self.est.diff is not None else 1
+            self.obs_state = dif.initial_state(q, order)
+        else:
+            assert self.est.observer is not None
+            self.obs_state = self.est.observer.init(t, q)
+
+    def _on_joint_states(self, data: bytes) -> None:
+        stamp_only = self.lockstep  # in lockstep t = 0 is a real stamp, not "unset"
+        receive = 0.0 if stamp_only else self.get_clock().now().nanoseconds * 1e-9
+        try:
+            msg = decode_joint_state(data)
+            q = self.selector.select(msg, "position")
+            if q is None:
+                raise FtcInputError(f"JointState has no positions (names {list(msg.names)})")
+        except FtcInputError as exc:
+            self.warn.warn("input", f"ignoring /joint_states message: {exc}")
+            return
+        stamp = msg.stamp_ns
+        if (self.lockstep and not self.est.model_free and self.last_stamp is not None
+                and stamp > self.last_stamp and self.u_stamp != self.last_stamp):
+            # lockstep: the torque answering the last sample carries U for this interval; the
+            # plant's next sample can overtake it (different publishers), so wait for it
+            self.held = data
+            return
+        if stamp == self.last_stamp and self.last_out is not None and (stamp or stamp_only):
+            if self.last_q is not None and np.array_equal(q, self.last_q):
+                self.pub.publish(self.last_out)   # a repeat: answer it the same way
+            return
+        self.tb_state, d = tb.advance(self.est.timebase, self.tb_state, stamp * 1e-9, receive, q)
+        if d.action == tb.SKIP:
+            self.warn.warn(f"skip{d.reason}", f"velocity_observer: {d.message}")
+            return
+        q = np.array(q, dtype=float)
+        if d.action == tb.RESET or self.obs_state is None:
+            self.u_stamp = None
+            if self.obs_state is not None:
+                self.get_logger().warning(f"velocity_observer: {d.message}")
+            self._reset(d.t, q)
+        elif self.est.model_free:
+            self.obs_state, _, _ = dif.step(self.est.diff, self.obs_state, d.dt, q)
+        else:
+            assert self.est.observer is not None
+            self.obs_state = self.est.observer.step(self.obs_state, d.t, q)
+        p1, p2 = self._estimate()
+        if not (np.all(np.isfinite(p1)) and np.all(np.isfinite(p2))):
+            self.warn.warn("nan", "velocity_observer: estimate is not finite; estimator reset")
+            self._reset(d.t, q)
+            p1, p2 = self._estimate()
+        self.last_stamp, self.last_q = stamp, q
+        self.last_out = self.encoder.encode(stamp, p1, p2)
+        self.pub.publish(self.last_out)
+
+    def _estimate(self) -> tuple[np.ndarray, np.ndarray]:
+        if self.est.model_free:
+            return self.obs_state[0], self.obs_state[1]
+        return self.obs_state.p1, self.obs_state.p2
+
+    def _on_torque(self, data: bytes) -> None:
+        """F̂ = U = M0(q_k)^-1 (τ_k - h0(q_k, p̂2_k)), held until the next sample."""
+        if self.obs_state is None or self.est.model_free:
+            return
+        try:
+            msg = decode_joint_state(data)
+            tau = self.selector.select(msg, "effort")
+        except FtcInputError as exc:
+            self.warn.warn("torque", f"ignoring torque message: {exc}")
+            return
+        if tau is None or not np.all(np.isfinite(tau)):
+            self.warn.warn("torque", "ignoring torque message without finite efforts")
+            return
+        if self.last_stamp is not None and msg.stamp_ns > self.last_stamp:
+            return  # answers a sample this observer has not seen
+        st = self.obs_state
+        u = commanded_acceleration(self.est.nominal, st.q, st.p2, np.array(tau, dtype=float))
+        if np.all(np.isfinite(u)):
+            self.obs_state = self.est.observer.with_input(st, u)
+            self.u_stamp = msg.stamp_ns
+        if self.held is not None and self.u_stamp == self.last_stamp:
+            held, self.held = self.held, None
+            self._on_joint_states(held)
+
+
+def main(args: Sequence[str] | None = None) -> int:
+    """Entry point of ``velocity_observer``."""
+    return run_node(lambda ctx: VelocityObserverNode(context=ctx), args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

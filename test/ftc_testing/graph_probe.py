@@ -1,0 +1,84 @@
+"""Test helper: an in-process subscriber that collects JointState messages of the live graph."""
+from __future__ import annotations
+
+import threading
+import time
+from collections import defaultdict
+
+import numpy as np
+import rclpy
+from rclpy.context import Context
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import JointState
+
+from ftc_control.nodes.joint_state import decode_joint_state
+
+QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10000,
+                 reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
+
+
+class Probe:
+    """Collects decoded messages per topic, keyed by stamp (the last one per stamp wins)."""
+
+    def __init__(self, topics: list[str]) -> None:
+        self.ctx = Context()
+        rclpy.init(context=self.ctx, args=[])
+        self.node = rclpy.create_node("probe", context=self.ctx)
+        self.data: dict[str, dict[int, object]] = defaultdict(dict)
+        self.count: dict[str, int] = defaultdict(int)
+        self.lock = threading.Lock()
+        self.subs = [self.node.create_subscription(JointState, topic, self._cb(topic), QOS,
+                                                   raw=True) for topic in topics]
+        self.executor = SingleThreadedExecutor(context=self.ctx)
+        self.executor.add_node(self.node)
+        self.thread = threading.Thread(target=self._spin, daemon=True)
+        self.thread.start()
+
+    def _cb(self, topic: str):  # noqa: ANN202
+        def cb(data: bytes) -> None:
+            msg = decode_joint_state(data)
+            with self.lock:
+                self.data[topic][msg.stamp_ns] = msg
+                self.count[topic] += 1
+        return cb
+
+    def _spin(self) -> None:
+        try:
+            while self.ctx.ok():
+                self.executor.spin_once(timeout_sec=0.05)
+        except Exception:  # noqa: BLE001 - shutting down
+            pass
+
+    def wait_for(self, topic: str, n: int, timeout: float) -> bool:
+        """Wait until ``n`` distinct stamps arrived on ``topic``."""
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            with self.lock:
+                if len(self.data[topic]) >= n:
+                    return True
+            time.sleep(0.02)
+        return False
+
+    def wait_matched(self, topics: list[str], timeout: float) -> bool:
+        """Wait until the probe's subscriptions to ``topics`` see a publisher."""
+        deadline = time.monotonic() + timeout
+        subs = [s for s in self.subs if s.topic_name in topics]
+        while time.monotonic() < deadline:
+            if all(s.get_publisher_count() > 0 for s in subs):
+                return True
+            time.sleep(0.05)
+        return False
+
+    def arrays(self, topic: str, field: str) -> tuple[np.ndarray, np.ndarray]:
+        """(stamps_ns, values (N, n)) of one field, sorted by stamp."""
+        with self.lock:
+            items = sorted(self.data[topic].items())
+        stamps = np.array([s for s, _ in items], dtype=np.int64)
+        values = np.array([np.asarray(getattr(m, field)) for _, m in items])
+        return stamps, values
+
+    def close(self) -> None:
+        self.ctx.try_shutdown()
+        self.thread.join(2.0)
+        self.node.destroy_node()

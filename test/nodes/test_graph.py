@@ -1,0 +1,95 @@
+"""The live graph: three node processes closing the loop (issue 3)."""
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from ftc_control.cli.launch import Graph
+from ftc_control.core.scenario import load_scenario_with, scenario_path
+from ftc_control.core.simulate import simulate
+
+from ftc_testing.graph_probe import Probe
+
+pytestmark = pytest.mark.slow
+
+NODES = {
+    "velocity_observer": "ftc_control.nodes.velocity_observer",
+    "ftc_controller": "ftc_control.nodes.ftc_controller",
+    "plant_simulator": "ftc_control.nodes.plant_simulator",
+}
+
+
+def _start(graph: Graph, params: Path, probe: Probe,
+           extra: dict[str, list[str]] | None = None) -> None:
+    """Observer and controller first; the plant once the probe hears them, holding its first
+    sample until the probe has subscribed to it too (so that nothing is missed)."""
+    extra = extra or {}
+    for name in ("velocity_observer", "ftc_controller"):
+        graph.start(name, NODES[name], ["--ros-args", "--params-file", str(params),
+                                        *extra.get(name, [])])
+    others = [t for t in ("/velocity_observer/joint_states", "/ftc_controller/torque",
+                          "/ftc_controller/reference") if any(s.topic_name == t for s in probe.subs)]
+    assert probe.wait_matched(others, 30), "observer/controller did not come up"
+    graph.start("plant_simulator", NODES["plant_simulator"],
+                ["--ros-args", "--params-file", str(params), "-p", "wait_for_subscribers:=1",
+                 *extra.get("plant_simulator", [])])
+
+
+@pytest.mark.parametrize("scenario", ["oftc1", "oftc2", "fidc"])
+def test_lockstep_equals_offline_simulation(scenario: str, ros_env: dict, tmp_path: Path) -> None:
+    duration = 0.4
+    params = scenario_path(scenario)
+    probe = Probe(["/plant/ground_truth", "/velocity_observer/joint_states",
+                   "/ftc_controller/torque"])
+    try:
+        with Graph(tmp_path, ros_env) as graph:
+            _start(graph, params, probe, {"plant_simulator": ["-p", f"max_duration:={duration}"]})
+            status = graph.wait("plant_simulator", timeout=90)
+            assert status == 0, graph.nodes["plant_simulator"].tail()
+            n = int(round(duration * 1000)) + 1
+            assert probe.wait_for("/plant/ground_truth", n, 10)
+            assert probe.wait_for("/velocity_observer/joint_states", n, 10)
+            codes = graph.stop()
+        assert codes == {"velocity_observer": 0, "ftc_controller": 0, "plant_simulator": 0}
+    finally:
+        probe.close()
+    ref = simulate(load_scenario_with(params), duration)
+    stamps, q = probe.arrays("/plant/ground_truth", "position")
+    _, v = probe.arrays("/plant/ground_truth", "velocity")
+    np.testing.assert_array_equal(stamps, ref.stamp_ns)
+    np.testing.assert_allclose(q, ref.q, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(v, ref.v, rtol=0, atol=1e-9)
+    es, p2 = probe.arrays("/velocity_observer/joint_states", "velocity")
+    np.testing.assert_array_equal(es, ref.stamp_ns)
+    np.testing.assert_allclose(p2, ref.p2, rtol=0, atol=1e-9)
+    ts, tau = probe.arrays("/ftc_controller/torque", "effort")
+    np.testing.assert_allclose(tau[: ref.tau.shape[0] - 1], ref.tau[:-1], rtol=0, atol=1e-9)
+
+
+def test_realtime_mode_converges(ros_env: dict, tmp_path: Path) -> None:
+    """ftc_state (exact model, measured velocity) on the wall clock at 1 kHz."""
+    params = scenario_path("ftc_state")
+    probe = Probe(["/plant/ground_truth", "/ftc_controller/reference"])
+    rt = ["-p", "timing_mode:=realtime"]
+    try:
+        with Graph(tmp_path, ros_env) as graph:
+            _start(graph, params, probe, {"velocity_observer": rt, "ftc_controller": rt,
+                                   "plant_simulator": rt + ["-p", "max_duration:=3.0"]})
+            status = graph.wait("plant_simulator", timeout=60)
+            assert status == 0, graph.nodes["plant_simulator"].tail()
+            log = graph.nodes["plant_simulator"].log_path.read_text()
+            codes = graph.stop()
+        assert set(codes.values()) == {0}
+    finally:
+        probe.close()
+    ts, q = probe.arrays("/plant/ground_truth", "position")
+    rs, qd = probe.arrays("/ftc_controller/reference", "position")
+    common, iq, ir = np.intersect1d(ts, rs, return_indices=True)
+    t = common * 1e-9
+    err = np.abs(q[iq] - qd[ir])
+    assert t[-1] > 2.5
+    assert err[t > 1.0].max() < 0.02, err[t > 1.0].max(axis=0)
+    assert "loop latency p50" in log
