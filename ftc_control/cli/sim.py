@@ -64,6 +64,7 @@ def write_sim_bag(result: SimResult, scenario: ScenarioFile, path: Path) -> int:
     pub_eff = bool(scenario.params["plant_simulator"]["publish_effort"])
     enc = JointStateEncoder(joints)
     empty = np.empty(0)
+    zero = np.zeros(len(joints))
     count = 0
     with BagWriter(path) as bag:
         for topic, msgtype in TOPICS.items():
@@ -74,8 +75,11 @@ def write_sim_bag(result: SimResult, scenario: ScenarioFile, path: Path) -> int:
                 ("/clock", encode_clock(s)),
                 ("/joint_states", enc.encode(s, result.q_meas[k],
                                              result.v[k] if pub_vel else empty,
-                                             result.tau[k] if pub_eff else empty)),
-                ("/plant/ground_truth", enc.encode(s, result.q[k], result.v[k], result.tau[k])),
+                                             (result.tau[k - 1] if k else zero) if pub_eff
+                                             else empty)),
+                # as the live plant: effort = the torque applied over the period ending here
+                ("/plant/ground_truth", enc.encode(s, result.q[k], result.v[k],
+                                                   result.tau[k - 1] if k else zero)),
                 ("/velocity_observer/joint_states", enc.encode(s, result.p1[k], result.p2[k])),
                 ("/ftc_controller/reference", enc.encode(s, result.qd[k], result.vd[k])),
                 ("/ftc_controller/torque", enc.encode(s, empty, empty, result.tau[k])),

@@ -86,11 +86,10 @@ PLANT = SHARED + _model_rows("model", PAPER_ACTUAL, "actual plant") + [
     ParamSpec("command_timeout", "double", 0.05,
               "realtime mode: apply zero torque when the newest command is older than this (s)",
               low=0.0, low_open=True),
-    ParamSpec("wait_for_subscribers", "int", 0,
-              "hold the first sample until /joint_states and /plant/ground_truth each have at "
-              "least this many subscribers and the torque topic a publisher (1 for a complete "
-              "bag)", low=0,
-              read_only=True),
+    ParamSpec("wait_for_nodes", "string_array", [],
+              "hold the first sample until these nodes (e.g. bag_recorder) subscribe to "
+              "/joint_states, /plant/ground_truth and /clock, and the torque topic has a "
+              "publisher: nothing is published before a recorder listens", read_only=True),
     ParamSpec("max_duration", "double", 0.0,
               "stop (and exit) after this much simulated time (s); 0 runs until stopped", low=0.0),
     ParamSpec("sensor.counts_per_revolution", "int", 0,
@@ -129,9 +128,9 @@ OBSERVER = SHARED + _model_rows("nominal_model", PAPER_ESTIMATED,
     ParamSpec("order", "int", 1, "model_free: 1 (p̂1, p̂2) or 2 (adds an acceleration state)",
               low=1, high=2, read_only=True),
     ParamSpec("accel_bound", "double_array", [0.0, 0.0],
-              "model_free: if > 0, the joint's gains follow Levant's rule from this bound on "
-              "|q̈| (order 1) or |d³q/dt³| (order 2) and override l1, l2, l3", low=0.0,
-              length=_J),
+              "model_free: bound on |q̈| (order 1, rad/s²) or |d³q/dt³| (order 2) per joint; "
+              "> 0 on every joint: Levant's rule sets the gains and exponents (l1, l2, l3, "
+              "beta* unused); 0: l1, l2, l3, beta* as given", low=0.0, length=_J),
     ParamSpec("boundary_layer", "double", 0.0,
               "δ of (48) replacing sgn in (43) (rad); 0 keeps sgn", low=0.0),
     ParamSpec("substeps", "int", 10, "RK4 substeps per sample interval (finite_time, "
@@ -244,29 +243,25 @@ def observer_config(p: Mapping[str, Any]) -> ObserverConfig:
 def differentiator_config(p: Mapping[str, Any]) -> Any:
     """DifferentiatorConfig of the model-free observer from checked velocity_observer params.
 
-    Joints with ``accel_bound > 0`` take Levant's gains from the bound
-    (:func:`ftc_control.core.differentiator.gains_for_bound`); the others use l1, l2 (, l3).
+    With ``accel_bound > 0`` on every joint, Levant's rule
+    (:func:`ftc_control.core.differentiator.gains_for_bound`) sets the gains *and* the
+    exponents of the robust exact differentiator of that order, and ``l1, l2, l3, beta*`` are
+    not used; with ``accel_bound`` 0 on every joint, those parameters are used as given.
     """
     from ftc_control.core.differentiator import DifferentiatorConfig, gains_for_bound
 
     order = int(p["order"])
-    l1 = np.array(p["l1"], dtype=float)
-    l2 = np.array(p["l2"], dtype=float)
-    l3 = np.array(p["l3"], dtype=float)
     bound = np.array(p["accel_bound"], dtype=float)
+    if np.all(bound > 0):
+        return gains_for_bound(bound, bound.size, order=order)
     if np.any(bound > 0):
-        rule = gains_for_bound(np.where(bound > 0, bound, 1.0), l1.size, order=order)
-        use = bound > 0
-        l1 = np.where(use, rule.l1, l1)
-        l2 = np.where(use, rule.l2, l2)
-        if order == 2:
-            l3 = np.where(use, rule.l3, l3)
-        if order == 1 and (p["beta1"], p["beta2"]) != (0.5, 0.0):
-            raise FtcParameterError("accel_bound", "Levant's rule holds for the super-twisting "
-                                                   "exponents: set beta1: 0.5, beta2: 0.0")
+        raise FtcParameterError("accel_bound", f"expected a bound > 0 on every joint (Levant's "
+                                               f"rule) or 0 on every joint (l1, l2 as given), "
+                                               f"got {bound.tolist()}")
     if order == 2:
-        return DifferentiatorConfig(l1, l2, l3, p["beta1"], p["beta2"], p["beta3"])
-    return DifferentiatorConfig(l1, l2, None, p["beta1"], p["beta2"])
+        return DifferentiatorConfig(p["l1"], p["l2"], p["l3"], p["beta1"], p["beta2"],
+                                    p["beta3"])
+    return DifferentiatorConfig(p["l1"], p["l2"], None, p["beta1"], p["beta2"])
 
 
 def reference_of(p: Mapping[str, Any]) -> SineReference:
@@ -327,6 +322,16 @@ def parse_scenario(doc: Mapping[str, Any], path: Path | str | None = None) -> Sc
     if not isinstance(doc, Mapping):
         raise FtcParameterError("file", f"{path}: expected a ROS 2 params file (a mapping of "
                                         f"node names), got {type(doc).__name__}")
+    # node keys may be written 'node', '/node' or '/**/node' (matches under any namespace)
+    renamed: dict[str, Any] = {}
+    for key, value in doc.items():
+        name = key
+        if key != "/**":
+            name = key[4:] if key.startswith("/**/") else key.lstrip("/")
+        if name in renamed:
+            raise FtcParameterError(key, f"{path}: node {name} is given twice")
+        renamed[name] = value
+    doc = renamed
     unknown = set(doc) - set(NODES) - {"/**"}
     if unknown:
         raise FtcParameterError(sorted(unknown)[0], f"{path}: unknown node (expected "

@@ -4,8 +4,10 @@ Nothing here computes control: the nodes hand arrays to :mod:`ftc_control.core`.
 """
 from __future__ import annotations
 
+import re
 import time
-from typing import Any, Callable, Sequence
+from dataclasses import replace
+from typing import Any, Callable, Mapping, Sequence
 
 import numpy as np
 from rclpy.node import Node
@@ -13,6 +15,7 @@ from rclpy.qos import (HistoryPolicy, QoSProfile, ReliabilityPolicy, DurabilityP
                        qos_profile_sensor_data)
 
 from ftc_control.core.scenario import validate_node
+from ftc_control.core.spec import ParamSpec
 from ftc_control.errors import FtcInputError
 from ftc_control.nodes.joint_state import JointSelector, JointStateArrays, decode_joint_state
 from ftc_control.nodes.params import ParameterBinding, declare_table
@@ -32,25 +35,46 @@ def input_qos(timing_mode: str) -> QoSProfile:
     return RELIABLE if timing_mode == "lockstep" else SENSOR
 
 
+#: What varies between two warnings of one kind: numbers, and lists or remarks in brackets.
+_VARIABLE = re.compile(r"\[[^\]]*\]|\([^)]*\)|[-+]?(?:\d[\d.]*(?:e[-+]?\d+)?|inf|nan)\b",
+                       re.IGNORECASE)
+
+
 class Throttle:
-    """Warnings at most once per ``period`` seconds per key, with a count of the ones held back."""
+    """Warnings at most once per ``period`` seconds per kind, with a count of the ones held back.
+
+    The kind of a warning is its ``key`` and its message with the numbers and bracketed lists
+    blanked out: two different problems (a missing joint, then an array of the wrong length)
+    are each reported at once, while a stream repeating one problem is reported once per
+    ``period``.
+    """
+
+    MAX_KINDS = 256
 
     def __init__(self, node: Node, period: float = 2.0) -> None:
         self._log = node.get_logger()
         self._period = period
-        self._last: dict[str, float] = {}
-        self._held: dict[str, int] = {}
+        self._last: dict[tuple[str, str], float] = {}
+        self._held: dict[tuple[str, str], int] = {}
 
-    def warn(self, key: str, message: str) -> None:
-        """Log ``message`` unless ``key`` was logged less than ``period`` ago."""
+    def warn(self, key: str, message: str, *, error: bool = False) -> None:
+        """Log ``message`` (as an error if ``error``) unless its kind was logged less than
+        ``period`` ago."""
+        kind = (key, _VARIABLE.sub("#", message))
         now = time.monotonic()
-        if now - self._last.get(key, -1e9) >= self._period:
-            held = self._held.pop(key, 0)
-            suffix = f" ({held} more like this since the last warning)" if held else ""
-            self._log.warning(message + suffix)
-            self._last[key] = now
+        if now - self._last.get(kind, -1e9) >= self._period:
+            held = self._held.pop(kind, 0)
+            suffix = f" ({held} more like this since the last one)" if held else ""
+            # two call sites: rclpy's logger refuses one call site with two severities
+            if error:
+                self._log.error(message + suffix)
+            else:
+                self._log.warning(message + suffix)
+            if len(self._last) >= self.MAX_KINDS:
+                self._last.clear()
+            self._last[kind] = now
         else:
-            self._held[key] = self._held.get(key, 0) + 1
+            self._held[kind] = self._held.get(kind, 0) + 1
 
 
 def decode_positions(data: bytes, selector: JointSelector, *, need_velocity: bool = False
@@ -103,7 +127,27 @@ def bind_parameters(node: Node, name: str, build: Callable[[dict[str, Any]], Any
     if strangers:
         node.get_logger().warning(
             f"ignoring unknown parameters {', '.join(strangers)} (a typo in the params file?)")
-    return declare_table(node, TABLES[name], validator, apply, unknown="ignore")
+    return declare_table(node, _sized_table(TABLES[name], overrides), validator, apply,
+                         unknown="ignore")
+
+
+def _sized_table(table: Sequence[ParamSpec], overrides: Mapping[str, Any]) -> list[ParamSpec]:
+    """``table`` with its per-joint defaults sized for the node's joints.
+
+    The tables' per-joint defaults are written for the two-link arm; like
+    :func:`ftc_control.core.spec.validate`, they are repeated to one value per joint, so that a
+    node for 6 or 7 joints needs only the parameters that matter to it in its params file.
+    """
+    joints_spec = next(s for s in table if s.name == "joints")
+    joints = overrides["joints"].value if "joints" in overrides else joints_spec.default
+    n = len(joints) if isinstance(joints, Sequence) and not isinstance(joints, str) else 0
+    out = []
+    for spec in table:
+        d = spec.default
+        if spec.length == -1 and isinstance(d, list) and d and n and len(d) != n:
+            spec = replace(spec, default=[d[i % len(d)] for i in range(n)])
+        out.append(spec)
+    return out
 
 
 def finite_or_zero(values: np.ndarray) -> tuple[np.ndarray, bool]:

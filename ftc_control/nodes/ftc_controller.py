@@ -12,7 +12,7 @@ computes the torque with :class:`ftc_control.core.control.Controller`, and publi
 It is event-driven (no timers): one torque per measurement. Gains change live with
 ``ros2 param set`` (the whole new set is validated first); on shutdown it publishes zero
 torque once. Nothing non-finite is ever published: a non-finite torque becomes zero, with an
-error in the log.
+error in the log. Warnings and errors about input are throttled (one per kind every 2 s).
 """
 from __future__ import annotations
 
@@ -137,8 +137,8 @@ class FtcControllerNode(Node):
         tau, _u = self.law.controller.compute(q, v, qd, vd, ad)
         tau, ok = finite_or_zero(tau)
         if not ok:
-            self.get_logger().error(f"non-finite torque at t = {t:.6f} s (q = {q.tolist()}, "
-                                    f"v = {v.tolist()}): publishing zero torque")
+            self.warn.warn("nonfinite", f"non-finite torque at t = {t:.6f} s (q = {q.tolist()}, "
+                                        f"v = {v.tolist()}): publishing zero torque", error=True)
         self._publish_torque(stamp, tau)      # first: the plant waits for it
         self.pub_ref.publish(self.encoder.encode(stamp, qd, vd))
 

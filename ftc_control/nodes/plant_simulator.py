@@ -1,7 +1,8 @@
 """plant_simulator: the two-link arm of eq. (49), integrated in time, as a ROS 2 node.
 
 Publishes ``/joint_states`` (measured position; velocity and effort only when asked),
-``/plant/ground_truth`` (true position, velocity, applied torque) and, in lockstep mode,
+``/plant/ground_truth`` (true position, velocity, and in ``effort`` the torque applied over the
+period that ended at this stamp) and, in lockstep mode,
 ``/clock``; subscribes to ``/ftc_controller/torque``.
 
 Timing modes (parameter ``timing_mode``):
@@ -62,6 +63,7 @@ class PlantSimulator(Node):
         self.state: PlantState = self.plant.init()
         self.tau = np.zeros(len(self.joints))
         self.tau_stamp: int | None = None        # stamp of the command being applied
+        self.applied = self.tau                  # torque over the period that ended at state
         self.max_stamp = (int(round(self.p["max_duration"] * 1e9))
                           if self.p["max_duration"] > 0 else None)
         self.done = False
@@ -73,6 +75,7 @@ class PlantSimulator(Node):
             JointState, "ftc_controller/torque", self._on_torque,
             RELIABLE if self.lockstep else input_qos("realtime"), raw=True)
         self.started = False
+        self.settled = False
         self.latencies: list[float] = []
         self.torques_received = 0
         self.timeouts = 0
@@ -95,13 +98,22 @@ class PlantSimulator(Node):
             self._publish_state()
 
     def _ready(self) -> bool:
-        """Lockstep: are the publishers subscribed as ``wait_for_subscribers`` asks?"""
-        need = int(self.p["wait_for_subscribers"])
-        if need == 0 or self.started:
+        """Have the nodes of ``wait_for_nodes`` subscribed, and is a controller there?
+
+        Once they are, one more period of the check passes before the first sample goes out,
+        so that the new subscriptions are matched, not only announced.
+        """
+        wanted = list(self.p["wait_for_nodes"])
+        if self.started or not wanted:
             return True
-        self.started = (all(pub.get_subscription_count() >= need
-                            for pub in (self.pub_js, self.pub_gt))
-                        and self.sub_tau.get_publisher_count() >= 1)
+        topics = [self.pub_js.topic_name, self.pub_gt.topic_name]
+        if self.pub_clock is not None:
+            topics.append(self.pub_clock.topic_name)
+        seen = all(set(wanted) <= {i.node_name for i in self.get_subscriptions_info_by_topic(t)}
+                   for t in topics) and self.sub_tau.get_publisher_count() >= 1
+        if seen and self.settled:
+            self.started = True
+        self.settled = seen
         return self.started
 
     # --- parameters ---------------------------------------------------------------------
@@ -120,7 +132,7 @@ class PlantSimulator(Node):
         s = st.stamp_ns
         q_meas = self.plant.measure(st.k, st.q)
         vel = st.v if self.p["publish_velocity"] else self.empty
-        eff = self.tau if self.p["publish_effort"] else self.empty
+        eff = self.applied if self.p["publish_effort"] else self.empty
         self.published_wall[s] = time.perf_counter()
         if len(self.published_wall) > 64:
             self.published_wall.pop(next(iter(self.published_wall)))
@@ -128,7 +140,7 @@ class PlantSimulator(Node):
         self.pub_js.publish(self.encoder.encode(s, q_meas, vel, eff))
         if self.pub_clock is not None:
             self.pub_clock.publish(encode_clock(s))
-        self.pub_gt.publish(self.encoder.encode(s, st.q, st.v, self.tau))
+        self.pub_gt.publish(self.encoder.encode(s, st.q, st.v, self.applied))
 
     def _finish_if_done(self) -> bool:
         if self.max_stamp is not None and self.state.stamp_ns >= self.max_stamp:
@@ -167,6 +179,11 @@ class PlantSimulator(Node):
         if got is None or self.done:
             return
         stamp, tau = got
+        if stamp > self.state.stamp_ns:
+            self.warn.warn("future", f"ignoring torque stamped {stamp * 1e-9:.9g} s: it answers "
+                                     f"no sample published yet (newest "
+                                     f"{self.state.stamp_ns * 1e-9:.9g} s)")
+            return
         self.torques_received += 1
         if self.lockstep:
             if stamp != self.state.stamp_ns:
@@ -174,7 +191,7 @@ class PlantSimulator(Node):
             if not self.answered:
                 self.answered = True
                 self.wall_start = (time.perf_counter(), self.state.k)
-            self.tau = tau
+            self.tau = self.applied = tau
             self.tau_stamp = stamp
             if self._finish_if_done():
                 return
@@ -199,8 +216,8 @@ class PlantSimulator(Node):
         if self._ready():
             self._publish_state()
         else:
-            self.warn.warn("wait", "plant_simulator: waiting for subscribers "
-                                   f"(wait_for_subscribers = {self.p['wait_for_subscribers']})")
+            self.warn.warn("wait", "plant_simulator: waiting for "
+                                   f"{', '.join(self.p['wait_for_nodes'])} to subscribe")
 
     # --- realtime -----------------------------------------------------------------------
     def _tick(self) -> None:
@@ -216,16 +233,21 @@ class PlantSimulator(Node):
             sent = self.published_wall.get(st.stamp_ns, arrived)
             frac = min(max((arrived - sent) / self.period_s, 0.0), 1.0)
             split = st.stamp_ns + int(round(frac * (nxt - st.stamp_ns)))
+            applied = self.tau
             if split > st.stamp_ns:
-                st = self.plant.advance(st, self._timed_out_or(self.tau), split, k=st.k)
+                applied = self._timed_out_or(self.tau)
+                st = self.plant.advance(st, applied, split, k=st.k)
             self.tau, self.tau_stamp = tau_new, self.pending[0]
             if split < nxt:
+                applied = self.tau
                 st = self.plant.advance(st, self.tau, nxt, k=self.state.k + 1)
             else:
                 st = st._replace(k=self.state.k + 1)
         else:
             self.late += 1
-            st = self.plant.advance(st, self._timed_out_or(self.tau), nxt)
+            applied = self._timed_out_or(self.tau)
+            st = self.plant.advance(st, applied, nxt)
+        self.applied = applied
         self.pending = None
         self.state = st
         self._publish_state()

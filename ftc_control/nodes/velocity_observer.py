@@ -15,13 +15,16 @@ model_free
     F̂ = 0 for any robot, any number of joints: :mod:`ftc_control.core.differentiator`.
 
 Time base: the step is taken from header stamps (receive time when a stamp is zero). A repeat
-of the last stamp re-sends the last estimate (the lockstep plant re-sends sample 0 until it is
-answered). A stamp that goes backwards (a bag that loops, a simulator reset) or a gap longer
-than ``max_gap`` resets the estimator with a warning; a non-finite position is skipped.
+of the last sample (same stamp, same positions) re-sends the last estimate (the lockstep plant
+re-sends sample 0 until it is answered; in realtime mode with a warning); the same stamp with
+other positions is skipped with a warning. A stamp that goes backwards (a bag that loops, a
+simulator reset) or a gap longer than ``max_gap`` resets the estimator with a warning; a
+non-finite position is skipped. Warnings are throttled (one per kind every 2 s).
 """
 from __future__ import annotations
 
 import sys
+from collections import deque
 from typing import Any, Sequence
 
 import numpy as np
@@ -72,7 +75,8 @@ class VelocityObserverNode(Node):
         self.last_q: np.ndarray | None = None
         self.last_out: bytes | None = None
         self.u_stamp: int | None = None       # stamp of the torque that gave the held U
-        self.held: bytes | None = None        # lockstep: a sample waiting for that torque
+        self.queue: deque[bytes] = deque()    # lockstep: samples waiting for that torque
+        self.early: dict[int, np.ndarray] = {}  # torques for samples not processed yet
         self.pub = self.create_publisher(JointState, "~/joint_states", RELIABLE)
         self.create_subscription(JointState, "joint_states", self._on_joint_states,
                                  input_qos(p["timing_mode"]), raw=True)
@@ -96,6 +100,27 @@ class VelocityObserverNode(Node):
             self.obs_state = self.est.observer.init(t, q)
 
     def _on_joint_states(self, data: bytes) -> None:
+        if self.lockstep and not self.est.model_free:
+            # lockstep: the torque answering the last sample carries U for the next interval;
+            # a later sample can overtake it (different publishers), so samples wait in order
+            self.queue.append(data)
+            self._drain()
+            return
+        self._process(data)
+
+    def _drain(self) -> None:
+        """Process queued samples while the torque of the previous one is known."""
+        while self.queue:
+            if self.last_stamp is not None and self.u_stamp != self.last_stamp:
+                tau = self.early.pop(self.last_stamp, None)
+                if tau is None:
+                    return
+                self._set_input(self.last_stamp, tau)
+                continue
+            self._process(self.queue.popleft())
+
+    def _process(self, data: bytes) -> None:
+        """One measurement: time base, observer step, publish."""
         stamp_only = self.lockstep  # in lockstep t = 0 is a real stamp, not "unset"
         receive = 0.0 if stamp_only else self.get_clock().now().nanoseconds * 1e-9
         try:
@@ -107,15 +132,15 @@ class VelocityObserverNode(Node):
             self.warn.warn("input", f"ignoring /joint_states message: {exc}")
             return
         stamp = msg.stamp_ns
-        if (self.lockstep and not self.est.model_free and self.last_stamp is not None
-                and stamp > self.last_stamp and self.u_stamp != self.last_stamp):
-            # lockstep: the torque answering the last sample carries U for this interval; the
-            # plant's next sample can overtake it (different publishers), so wait for it
-            self.held = data
-            return
-        if stamp == self.last_stamp and self.last_out is not None and (stamp or stamp_only):
-            if self.last_q is not None and np.array_equal(q, self.last_q):
-                self.pub.publish(self.last_out)   # a repeat: answer it the same way
+        if (stamp == self.last_stamp and self.last_out is not None and (stamp or stamp_only)
+                and np.array_equal(q, self.last_q)):
+            # a repeat: answer it the same way (the lockstep plant re-sends sample 0 until it
+            # is answered; in realtime nothing should send a sample twice)
+            if not self.lockstep:
+                self.warn.warn("repeat", f"velocity_observer: duplicate sample (same stamp and "
+                                         f"positions) at t = {stamp * 1e-9:.9g} s; answered "
+                                         "with the previous estimate")
+            self.pub.publish(self.last_out)
             return
         self.tb_state, d = tb.advance(self.est.timebase, self.tb_state, stamp * 1e-9, receive, q)
         if d.action == tb.SKIP:
@@ -125,7 +150,7 @@ class VelocityObserverNode(Node):
         if d.action == tb.RESET or self.obs_state is None:
             self.u_stamp = None
             if self.obs_state is not None:
-                self.get_logger().warning(f"velocity_observer: {d.message}")
+                self.warn.warn(f"reset{d.reason}", f"velocity_observer: {d.message}")
             self._reset(d.t, q)
         elif self.est.model_free:
             self.obs_state, _, _ = dif.step(self.est.diff, self.obs_state, d.dt, q)
@@ -159,18 +184,29 @@ class VelocityObserverNode(Node):
         if tau is None or not np.all(np.isfinite(tau)):
             self.warn.warn("torque", "ignoring torque message without finite efforts")
             return
-        if self.last_stamp is not None and msg.stamp_ns > self.last_stamp:
-            return  # answers a sample this observer has not seen
+        tau = np.array(tau, dtype=float)
+        if self.lockstep:
+            if self.last_stamp is None or msg.stamp_ns > self.last_stamp:
+                # answers a sample not processed yet (a controller with measured velocity
+                # does not wait for the estimate): keep it for that sample
+                self.early[msg.stamp_ns] = tau
+                while len(self.early) > 4096:
+                    self.early.pop(next(iter(self.early)))
+            elif msg.stamp_ns == self.last_stamp:
+                self._set_input(msg.stamp_ns, tau)
+            self._drain()
+            return
+        self._set_input(msg.stamp_ns, tau)   # realtime: the newest command is what is applied
+
+    def _set_input(self, stamp: int, tau: np.ndarray) -> None:
         st = self.obs_state
-        u = commanded_acceleration(self.est.nominal, st.q, st.p2, np.array(tau, dtype=float))
+        u = commanded_acceleration(self.est.nominal, st.q, st.p2, tau)
         if np.all(np.isfinite(u)):
             self.obs_state = self.est.observer.with_input(st, u)
-            self.u_stamp = msg.stamp_ns
-        if self.held is not None and self.u_stamp == self.last_stamp:
-            held, self.held = self.held, None
-            self._on_joint_states(held)
-
-
+        else:
+            self.warn.warn("u", "velocity_observer: the commanded acceleration is not finite; "
+                                "keeping the previous one")
+        self.u_stamp = stamp
 def main(args: Sequence[str] | None = None) -> int:
     """Entry point of ``velocity_observer``."""
     return run_node(lambda ctx: VelocityObserverNode(context=ctx), args)

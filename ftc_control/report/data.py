@@ -10,7 +10,7 @@ from ftc_control.core.metrics import DEFAULT_SETTLING_TOL, DEFAULT_TRANSIENT, co
 from ftc_control.core.simulate import SimResult
 
 
-@dataclass
+@dataclass(eq=False)
 class RunData:
     """Signals of one run at the measurement stamps; arrays have one row per sample.
 

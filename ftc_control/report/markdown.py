@@ -167,8 +167,13 @@ def write_report(runs: Sequence[RunData], outdir: Path, *,
     md += ["## The paper's claims, checked", "",
            "### 1. \"The observer helps to estimate joint velocities fast and accurately\" "
            "(Figures 2 and 5)", ""]
-    for r in runs:
+    users = [r for r in runs if r.scenario not in ("ftc_state", "fidc")]
+    for r in users:
         md += _observer_claim(r, metrics[r.scenario])
+    passive = [r.scenario for r in runs if r.scenario in ("ftc_state", "fidc")]
+    if passive:
+        md += [f"In {', '.join(passive)} the controller uses the measured velocity; the "
+               "observer runs beside it and its error is listed in the metrics table only.", ""]
 
     md += ["### 2. \"OFTC is more robust to dynamic uncertainties and external disturbances than "
            "FIDC\" (even though FIDC measures velocity)", ""]
@@ -181,8 +186,22 @@ def write_report(runs: Sequence[RunData], outdir: Path, *,
                     continue
                 x = metrics[o]["joints"][j]["rms_tracking_error_rad"]
                 verdict = "holds" if x < f else "does not hold"
-                md.append(f"- {j}: RMS error {o} {_fmt(x, 'rad')} vs FIDC {_fmt(f, 'rad')} "
-                          f"(ratio {_fmt(x / f if f else float('nan'))}): **{verdict}**.")
+                line = (f"- {j}: RMS error {o} {_fmt(x, 'rad')} vs FIDC {_fmt(f, 'rad')} "
+                        f"(ratio {_fmt(x / f if f else float('nan'))}): **{verdict}**")
+                so, sf = sens.get(o, {}).get("other_rate"), sens.get("fidc", {}).get("other_rate")
+                if so and sf:
+                    xo = so["joints"][j]["rms_tracking_error_rad"]
+                    fo = sf["joints"][j]["rms_tracking_error_rad"]
+                    again = "holds" if xo < fo else "does not hold"
+                    line += (f"; at {sens[o]['other_rate_hz']:g} Hz (offline): {_fmt(xo, 'rad')} "
+                             f"vs {_fmt(fo, 'rad')}, **{again}**")
+                md.append(line + ".")
+        peak = max(metrics["fidc"]["joints"][j]["peak_torque_nm"] for j in runs[0].joints)
+        if metrics["fidc"]["joints"][runs[0].joints[0]]["settling_time_s"] is None:
+            md.append(f"- FIDC never settles here and its torque reaches {_fmt(peak, 'N·m')} "
+                      "(the max_effort clip): with Kd = 500 and the estimated inertia (M0_22 is "
+                      "6 times M_22) the sampled loop is unstable at this rate. The paper does "
+                      "not state the step of its simulation; compare the row at the other rate.")
         md.append("")
     else:
         md += ["Not checked in this run: it needs FIDC and an OFTC scenario "

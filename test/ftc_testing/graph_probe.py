@@ -10,6 +10,7 @@ import rclpy
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
 from ftc_control.nodes.joint_state import decode_joint_state
@@ -30,6 +31,11 @@ class Probe:
         self.lock = threading.Lock()
         self.subs = [self.node.create_subscription(JointState, topic, self._cb(topic), QOS,
                                                    raw=True) for topic in topics]
+        # the lockstep plant waits for its listeners on /clock too (wait_for_nodes)
+        self.node.create_subscription(Clock, "/clock", lambda _data: None, QOS, raw=True)
+        if "/joint_states" not in topics:
+            self.node.create_subscription(JointState, "/joint_states", lambda _data: None, QOS,
+                                          raw=True)
         self.executor = SingleThreadedExecutor(context=self.ctx)
         self.executor.add_node(self.node)
         self.thread = threading.Thread(target=self._spin, daemon=True)
@@ -66,6 +72,18 @@ class Probe:
         subs = [s for s in self.subs if s.topic_name in topics]
         while time.monotonic() < deadline:
             if all(s.get_publisher_count() > 0 for s in subs):
+                return True
+            time.sleep(0.05)
+        return False
+
+    def wait_edges(self, edges: dict[str, list[str]], timeout: float) -> bool:
+        """Wait until each listed node has subscribed to its topic (graph view)."""
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            if all(set(nodes) <= {i.node_name for i in
+                                  self.node.get_subscriptions_info_by_topic(topic)}
+                   for topic, nodes in edges.items()):
+                time.sleep(0.3)
                 return True
             time.sleep(0.05)
         return False

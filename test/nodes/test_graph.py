@@ -33,8 +33,12 @@ def _start(graph: Graph, params: Path, probe: Probe,
     others = [t for t in ("/velocity_observer/joint_states", "/ftc_controller/torque",
                           "/ftc_controller/reference") if any(s.topic_name == t for s in probe.subs)]
     assert probe.wait_matched(others, 30), "observer/controller did not come up"
+    edges = {"/ftc_controller/torque": ["velocity_observer"]}
+    if "fidc" not in str(params) and "ftc_state" not in str(params):
+        edges["/velocity_observer/joint_states"] = ["ftc_controller"]
+    assert probe.wait_edges(edges, 30), "observer and controller did not connect"
     graph.start("plant_simulator", NODES["plant_simulator"],
-                ["--ros-args", "--params-file", str(params), "-p", "wait_for_subscribers:=1",
+                ["--ros-args", "--params-file", str(params), "-p", "wait_for_nodes:=[probe]",
                  *extra.get("plant_simulator", [])])
 
 

@@ -1,0 +1,175 @@
+"""``ftc demo``: the README's main command in a short form, and a node dying mid-run (issue 5)."""
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+from rosbags.highlevel import AnyReader
+from rosbags.typesys import Stores, get_typestore
+
+pytestmark = pytest.mark.slow
+
+CONTRACT = {
+    "/joint_states": "sensor_msgs/msg/JointState",
+    "/plant/ground_truth": "sensor_msgs/msg/JointState",
+    "/velocity_observer/joint_states": "sensor_msgs/msg/JointState",
+    "/ftc_controller/torque": "sensor_msgs/msg/JointState",
+    "/ftc_controller/reference": "sensor_msgs/msg/JointState",
+    "/clock": "rosgraph_msgs/msg/Clock",
+}
+SCENARIOS = ["ftc_state", "oftc1", "oftc2", "fidc"]
+
+
+def _ftc(args: list[str], env: dict, timeout: float = 400) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "ftc_control.cli.main", *args], env=env,
+                          capture_output=True, text=True, timeout=timeout)
+
+
+def _read_bag(bag: Path) -> dict[str, list]:
+    """Every message, decoded by rosbags (an independent reader and CDR decoder)."""
+    out: dict[str, list] = {}
+    with AnyReader([bag], default_typestore=get_typestore(Stores.ROS2_JAZZY)) as reader:
+        types = {c.topic: c.msgtype for c in reader.connections}
+        for conn, _t, raw in reader.messages():
+            out.setdefault(conn.topic, []).append(reader.deserialize(raw, conn.msgtype))
+        out["__types__"] = [types]
+    return out
+
+
+def _recompute(msgs: dict[str, list], prefix: str, transient: float = 1.0) -> dict[str, dict]:
+    """RMS/max tracking error, RMS velocity error, peak torque, from the raw messages."""
+    def by_stamp(topic: str) -> dict[int, object]:
+        d = {}
+        for m in msgs[prefix + topic]:
+            d[m.header.stamp.sec * 10**9 + m.header.stamp.nanosec] = m
+        return d
+    gt, ref, est = (by_stamp(t) for t in ("/plant/ground_truth", "/ftc_controller/reference",
+                                          "/velocity_observer/joint_states"))
+    stamps = sorted(set(gt) & set(ref) & set(est))
+    t = np.array(stamps) * 1e-9
+    q = np.array([gt[s].position for s in stamps])
+    v = np.array([gt[s].velocity for s in stamps])
+    qd = np.array([ref[s].position for s in stamps])
+    p2 = np.array([est[s].velocity for s in stamps])
+    tail = t >= t[0] + transient
+    names = list(gt[stamps[0]].name)
+    e = q - qd
+    return {n: {"rms_tracking_error_rad": float(np.sqrt(np.mean(e[tail, j] ** 2))),
+                "max_tracking_error_rad": float(np.abs(e[tail, j]).max()),
+                "rms_velocity_error_rad_s": float(np.sqrt(np.mean((p2 - v)[tail, j] ** 2))),
+                "peak_torque_nm": float(np.abs([gt[s].effort[j] for s in stamps]).max())}
+            for j, n in enumerate(names)}
+
+
+def _check_png(path: Path) -> None:
+    import matplotlib.image as mpimg
+    assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n", path
+    img = mpimg.imread(path)
+    assert img.shape[0] > 200 and img.shape[1] > 400
+    assert img.std() > 0.01  # not a blank canvas
+
+
+def test_readme_demo_short(tmp_path: Path, ros_env: dict) -> None:
+    """`ftc demo` (all scenarios, each under its own namespace), shortened to 1.2 s each."""
+    out = tmp_path / "demo"
+    r = _ftc(["demo", "--duration", "1.2", "--output", str(out), "--no-sensitivity"], ros_env)
+    assert r.returncode == 0, r.stderr[-3000:]
+    msgs = _read_bag(out / "bag")
+    types = msgs.pop("__types__")[0]
+    metrics = json.loads((out / "metrics.json").read_text())
+    for name in SCENARIOS:
+        for topic, msgtype in CONTRACT.items():
+            assert types.get(f"/{name}{topic}") == msgtype, (name, topic, sorted(types))
+        n = len(msgs[f"/{name}/plant/ground_truth"])
+        assert n >= 1201                     # 0 ... 1.2 s at 1 kHz
+        m = metrics["scenarios"][name]["joints"]
+        again = _recompute(msgs, f"/{name}")
+        for joint, row in again.items():
+            for key, value in row.items():
+                assert np.isfinite(m[joint][key])
+                assert m[joint][key] == pytest.approx(value, rel=1e-9, abs=1e-12), (name, key)
+    report = (out / "report.md").read_text()
+    assert "does not hold" in report or "holds" in report
+    pngs = sorted(out.glob("*.png"))
+    assert len(pngs) == 4 * 3 + 3
+    for p in pngs:
+        _check_png(p)
+
+
+def test_single_scenario_demo_uses_the_contract_topics(tmp_path: Path, ros_env: dict) -> None:
+    out = tmp_path / "one"
+    r = _ftc(["demo", "--scenario", "oftc2", "--duration", "0.6", "--output", str(out),
+              "--no-sensitivity", "--quiet"], ros_env)
+    assert r.returncode == 0, r.stderr[-3000:]
+    msgs = _read_bag(out / "bag")
+    types = msgs.pop("__types__")[0]
+    for topic, msgtype in CONTRACT.items():
+        assert types.get(topic) == msgtype
+    # the live graph in lockstep is the offline simulation
+    from ftc_control.core.scenario import load_scenario_with, scenario_path
+    from ftc_control.core.simulate import simulate
+    ref = simulate(load_scenario_with(scenario_path("oftc2")), 0.6)
+    q = np.array([m.position for m in sorted(msgs["/plant/ground_truth"],
+                                             key=lambda m: (m.header.stamp.sec, m.header.stamp.nanosec))])
+    _, first = np.unique([m.header.stamp.nanosec + 10**9 * m.header.stamp.sec
+                          for m in sorted(msgs["/plant/ground_truth"],
+                                          key=lambda m: (m.header.stamp.sec, m.header.stamp.nanosec))],
+                         return_index=True)
+    np.testing.assert_allclose(q[first], ref.q, atol=1e-9)
+    # an existing output is refused, nothing overwritten
+    before = sorted(p.name for p in (out / "bag").iterdir())
+    r2 = _ftc(["demo", "--scenario", "oftc2", "--duration", "0.2", "--output", str(out)], ros_env)
+    assert r2.returncode == 2 and "exists already" in r2.stderr
+    assert sorted(p.name for p in (out / "bag").iterdir()) == before
+
+
+def _children(pid: int) -> list[int]:
+    kids: list[int] = []
+    for task in Path(f"/proc/{pid}/task").iterdir():
+        text = (task / "children").read_text().split()
+        kids += [int(x) for x in text]
+    return kids
+
+
+def _cmdline(pid: int) -> str:
+    try:
+        return Path(f"/proc/{pid}/cmdline").read_bytes().replace(b"\0", b" ").decode()
+    except OSError:
+        return ""
+
+
+def test_a_dying_node_stops_the_demo(tmp_path: Path, ros_env: dict) -> None:
+    out = tmp_path / "dies"
+    proc = subprocess.Popen([sys.executable, "-m", "ftc_control.cli.main", "demo", "--scenario",
+                             "oftc1", "--duration", "60", "--output", str(out)], env=ros_env,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    victim = None
+    try:
+        deadline = time.monotonic() + 60
+        while time.monotonic() < deadline and victim is None:
+            kids = _children(proc.pid)
+            plant = [k for k in kids if "nodes.plant_simulator" in _cmdline(k)]
+            obs = [k for k in kids if "nodes.velocity_observer" in _cmdline(k)]
+            if plant and obs:
+                time.sleep(1.0)   # let the loop run
+                victim = obs[0]
+                others = [k for k in kids if k != victim]
+                os.kill(victim, signal.SIGKILL)
+            time.sleep(0.2)
+        assert victim is not None, "the demo never started its nodes"
+        _, err = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert proc.returncode == 1
+    assert "velocity_observer" in err and "died" in err, err[-2000:]
+    for k in others:
+        assert not Path(f"/proc/{k}").exists() or "ftc_control" not in _cmdline(k), k
