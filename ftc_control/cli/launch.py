@@ -47,19 +47,23 @@ class Graph:
     env : mapping, optional
         Environment of the children (default: this process's). ``ROS_AUTOMATIC_DISCOVERY_RANGE``
         defaults to ``LOCALHOST``.
+    prefix : sequence of str, optional
+        A command to run each node under (e.g. ``["chrt", "-f", "50"]``).
     """
 
-    def __init__(self, log_dir: Path, env: Mapping[str, str] | None = None) -> None:
+    def __init__(self, log_dir: Path, env: Mapping[str, str] | None = None, *,
+                 prefix: Sequence[str] | None = None) -> None:
         self.log_dir = Path(log_dir)
         self.log_dir.mkdir(parents=True, exist_ok=True)
         self.env = dict(os.environ if env is None else env)
         self.env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
         self.env["PYTHONUNBUFFERED"] = "1"
         self.nodes: dict[str, NodeProcess] = {}
+        self.prefix = list(prefix or [])
 
     def start(self, name: str, module: str, args: Sequence[str] = ()) -> NodeProcess:
         """Start ``python -m module args`` as node ``name``."""
-        argv = [sys.executable, "-m", module, *args]
+        argv = [*self.prefix, sys.executable, "-m", module, *args]
         log_path = self.log_dir / f"{name}.log"
         log = open(log_path, "wb")
         proc = subprocess.Popen(argv, stdout=log, stderr=subprocess.STDOUT, env=self.env,

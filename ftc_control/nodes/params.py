@@ -300,9 +300,15 @@ def declare_table(node: Node, table: Sequence[ParamSpec],
         value = candidate[spec.name]
         desc = descriptor_for(spec)
         if isinstance(value, list) and not value:
-            # rclpy would type [] as a byte array: declare by type, then set it.
-            node.declare_parameter(spec.name, ros_type(spec), desc, ignore_override=True)
+            # rclpy would type [] as a byte array: declare by type, then set it (a read-only
+            # parameter refuses the set, so it becomes read-only after the set).
+            writable = ParameterDescriptor()
+            writable.name, writable.type = desc.name, desc.type
+            writable.description = desc.description
+            node.declare_parameter(spec.name, ros_type(spec), writable, ignore_override=True)
             node.set_parameters([Parameter(spec.name, ros_type(spec), [])])
+            if desc.read_only:
+                node.set_descriptor(spec.name, desc)
         else:
             node.declare_parameter(spec.name, value, desc, ignore_override=True)
     binding.values = read_values(node, table)
