@@ -20,7 +20,7 @@ $(STAMP): requirements.txt setup.py package.xml
 setup: $(STAMP)
 
 demo: $(STAMP)
-	ROS_DOMAIN_ID=$${ROS_DOMAIN_ID:-42} $(BIN)/ftc demo --scenario all --duration 5 --output runs/demo
+	ROS_DOMAIN_ID=$${ROS_DOMAIN_ID:-42} $(BIN)/ftc demo --output runs/demo-$$(date +%Y%m%d-%H%M%S)
 
 test: $(STAMP)
 	$(BIN)/python -m pytest -q

@@ -53,8 +53,9 @@ def register(sub: Any) -> None:
         epilog="example: ftc demo --scenario all --duration 5 --output runs/demo")
     p.add_argument("--scenario", choices=SCENARIOS + ("all",), default="all",
                    help="which scenario of config/ to run (default: all, compared)")
-    p.add_argument("--duration", type=float, default=5.0, metavar="S",
-                   help="simulated seconds per scenario (default: 5)")
+    p.add_argument("--duration", type=float, default=3.0, metavar="S",
+                   help="simulated seconds per scenario (default: 3: the transient and two "
+                        "periods of the reference)")
     p.add_argument("--output", default="runs/demo", metavar="DIR",
                    help="output folder (default: runs/demo; DIR/bag must not exist)")
     p.add_argument("--mode", choices=("lockstep", "realtime"), default="lockstep",
