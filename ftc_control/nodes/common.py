@@ -20,8 +20,10 @@ from ftc_control.errors import FtcInputError
 from ftc_control.nodes.joint_state import JointSelector, JointStateArrays, decode_joint_state
 from ftc_control.nodes.params import ParameterBinding, declare_table
 
-#: Reliable, volatile, deep enough that a burst is never dropped: the lockstep topics.
-RELIABLE = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
+#: Reliable, volatile, deep enough that nothing is dropped: the lockstep topics. With measured
+#: velocity the plant and the controller do not wait for the observer, which may fall behind
+#: by seconds of samples; every one of them must still reach it, in order.
+RELIABLE = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10000,
                       reliability=ReliabilityPolicy.RELIABLE,
                       durability=DurabilityPolicy.VOLATILE)
 #: Best effort accepts reliable and best-effort publishers (joint_state_broadcaster, bags).

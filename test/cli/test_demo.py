@@ -123,6 +123,18 @@ def test_single_scenario_demo_uses_the_contract_topics(tmp_path: Path, ros_env: 
                                           key=lambda m: (m.header.stamp.sec, m.header.stamp.nanosec))],
                          return_index=True)
     np.testing.assert_allclose(q[first], ref.q, atol=1e-9)
+    # independently of rosbags: mcap with mcap-ros2-support decodes the same messages
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
+    seen: dict[str, list] = {}
+    for path in sorted((out / "bag").glob("*.mcap")):
+        with open(path, "rb") as f:
+            for _schema, channel, _message, msg in make_reader(
+                    f, decoder_factories=[DecoderFactory()]).iter_decoded_messages():
+                seen.setdefault(channel.topic, []).append(msg)
+    assert {t: len(v) for t, v in seen.items()} == {t: len(v) for t, v in msgs.items()}
+    for a, b in zip(seen["/velocity_observer/joint_states"], msgs["/velocity_observer/joint_states"]):
+        assert list(a.velocity) == list(b.velocity) and list(a.name) == list(b.name)
     # an existing output is refused, nothing overwritten
     before = sorted(p.name for p in (out / "bag").iterdir())
     r2 = _ftc(["demo", "--scenario", "oftc2", "--duration", "0.2", "--output", str(out)], ros_env)
