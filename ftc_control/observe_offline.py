@@ -39,7 +39,6 @@ from pathlib import Path
 from typing import Any, Callable, Mapping, NamedTuple
 
 import numpy as np
-import yaml
 
 from ftc_control.core import differentiator as D
 from ftc_control.core import scenario as S
@@ -154,12 +153,7 @@ def load_observer_settings(path: str | Path) -> ObserverSettings:
         bad parameter (the message names it).
     """
     p = Path(path)
-    try:
-        doc = yaml.safe_load(p.read_text())
-    except OSError as exc:
-        raise FtcParameterError("params", f"cannot read {p}: {exc.strerror}") from None
-    except yaml.YAMLError as exc:
-        raise FtcParameterError("params", f"{p} is not valid YAML: {exc}") from None
+    doc = S.read_params_file(p)
     if not isinstance(doc, Mapping):
         raise FtcParameterError("params", f"{p}: expected a ROS 2 params file (a mapping of "
                                           f"node names), got {type(doc).__name__}")

@@ -356,6 +356,23 @@ def parse_scenario(doc: Mapping[str, Any], path: Path | str | None = None) -> Sc
     return ScenarioFile(Path(path) if path else None, out)
 
 
+def read_params_file(path: str | Path) -> Any:
+    """The parsed YAML of a params file.
+
+    Raises
+    ------
+    FtcParameterError
+        If the file cannot be read or is not YAML (the message names the file).
+    """
+    path = Path(path)
+    try:
+        return yaml.safe_load(path.read_text())
+    except OSError as exc:
+        raise FtcParameterError("params", f"cannot read {path}: {exc.strerror}") from None
+    except yaml.YAMLError as exc:
+        raise FtcParameterError("params", f"{path} is not valid YAML: {exc}") from None
+
+
 def load_scenario(path: str | Path) -> ScenarioFile:
     """Read and validate a params file.
 
@@ -364,16 +381,7 @@ def load_scenario(path: str | Path) -> ScenarioFile:
     FtcParameterError
         If the file is missing, not YAML, or any parameter is invalid (the message names it).
     """
-    path = Path(path)
-    try:
-        text = path.read_text()
-    except OSError as exc:
-        raise FtcParameterError("params", f"cannot read {path}: {exc.strerror}") from None
-    try:
-        doc = yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        raise FtcParameterError("params", f"{path} is not valid YAML: {exc}") from None
-    return parse_scenario(doc, path)
+    return parse_scenario(read_params_file(path), path)
 
 
 def config_dir() -> Path:
@@ -436,13 +444,7 @@ def load_scenario_with(path: str | Path, overrides: list[str] | None = None) -> 
     """:func:`load_scenario` with ``--set`` style overrides applied."""
     if not overrides:
         return load_scenario(path)
-    path = Path(path)
-    try:
-        doc = yaml.safe_load(path.read_text())
-    except OSError as exc:
-        raise FtcParameterError("params", f"cannot read {path}: {exc.strerror}") from None
-    except yaml.YAMLError as exc:
-        raise FtcParameterError("params", f"{path} is not valid YAML: {exc}") from None
+    doc = read_params_file(path)
     if not isinstance(doc, dict):
         raise FtcParameterError("params", f"{path}: expected a ROS 2 params file")
     return parse_scenario(apply_overrides(doc, overrides), path)

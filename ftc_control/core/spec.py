@@ -57,6 +57,18 @@ class ParamSpec:
     read_only: bool = False
     extra: Mapping[str, Any] = field(default_factory=dict)
 
+    def default_for(self, n_joints: int | None) -> Any:
+        """The default, with a per-joint default repeated to ``n_joints`` values.
+
+        Per-joint defaults are written for the two-link arm; a node for 6 or 7 joints then
+        needs in its params file only the parameters that matter to it.
+        """
+        d = self.default
+        if (self.length == -1 and n_joints and isinstance(d, list) and d
+                and len(d) != n_joints):
+            return [d[i % len(d)] for i in range(n_joints)]
+        return d
+
     def range_text(self) -> str:
         """Human-readable range, e.g. ``(0, 1)`` or ``[0, inf)``."""
         if self.choices:
@@ -168,11 +180,7 @@ def validate(table: Sequence[ParamSpec], values: Mapping[str, Any],
         if spec.name in values:
             out[spec.name] = spec.check(values[spec.name], n_joints)
         elif spec.default is not None:
-            default = spec.default
-            if spec.length == -1 and n_joints is not None and len(default) != n_joints:
-                # per-joint defaults are written for the two-link arm; repeat them for n joints
-                default = [default[i % len(default)] for i in range(n_joints)]
-            out[spec.name] = spec.check(default, n_joints)
+            out[spec.name] = spec.check(spec.default_for(n_joints), n_joints)
         else:
             raise FtcParameterError(spec.name, "required, but not given")
     return out

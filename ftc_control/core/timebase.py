@@ -185,12 +185,12 @@ def advance(config: TimebaseConfig, state: TimebaseState, stamp: float,
     decision : Decision
     """
     qv = np.asarray(q, dtype=np.float64).reshape(-1)
-    have = state.q_last is not None
-    if have and state.q_last.shape != qv.shape:
-        raise FtcInputError(f"q: expected {state.q_last.size} positions (as before), "
-                            f"got {qv.size}")
+    last = state.q_last
+    have = last is not None
+    if last is not None and last.shape != qv.shape:
+        raise FtcInputError(f"q: expected {last.size} positions (as before), got {qv.size}")
     t = _instant(float(stamp), float(receive_time))
-    q_last = state.q_last if have else qv
+    q_last = last if last is not None else qv
     action, reason = _decide(have, state.t_last if have else 0.0, q_last, t, qv,
                              config.max_gap)
     dt = t - state.t_last if action == STEP else 0.0

@@ -136,20 +136,12 @@ def bind_parameters(node: Node, name: str, build: Callable[[dict[str, Any]], Any
 def _sized_table(table: Sequence[ParamSpec], overrides: Mapping[str, Any]) -> list[ParamSpec]:
     """``table`` with its per-joint defaults sized for the node's joints.
 
-    The tables' per-joint defaults are written for the two-link arm; like
-    :func:`ftc_control.core.spec.validate`, they are repeated to one value per joint, so that a
-    node for 6 or 7 joints needs only the parameters that matter to it in its params file.
+    The same rule as :func:`ftc_control.core.spec.validate`: :meth:`ParamSpec.default_for`.
     """
     joints_spec = next(s for s in table if s.name == "joints")
     joints = overrides["joints"].value if "joints" in overrides else joints_spec.default
     n = len(joints) if isinstance(joints, Sequence) and not isinstance(joints, str) else 0
-    out = []
-    for spec in table:
-        d = spec.default
-        if spec.length == -1 and isinstance(d, list) and d and n and len(d) != n:
-            spec = replace(spec, default=[d[i % len(d)] for i in range(n)])
-        out.append(spec)
-    return out
+    return [replace(spec, default=spec.default_for(n or None)) for spec in table]
 
 
 def finite_or_zero(values: np.ndarray) -> tuple[np.ndarray, bool]:

@@ -133,7 +133,7 @@ class VelocityObserverNode(Node):
             return
         stamp = msg.stamp_ns
         if (stamp == self.last_stamp and self.last_out is not None and (stamp or stamp_only)
-                and np.array_equal(q, self.last_q)):
+                and self.last_q is not None and np.array_equal(q, self.last_q)):
             # a repeat: answer it the same way (the lockstep plant re-sends sample 0 until it
             # is answered; in realtime nothing should send a sample twice)
             if not self.lockstep:

@@ -1,0 +1,304 @@
+"""plant_simulator as a process: the torque input (by name, bad messages) and command_timeout.
+
+Lockstep (module process): the plant (holding its first sample until the test's peer has
+subscribed, ``wait_for_nodes``) publishes sample k and steps only when a torque stamped k arrives, so every torque message the test sends either moves the plant exactly one step or is
+ignored. The test keeps its own :class:`ftc_control.core.simulate.Plant` beside it and checks
+each ground-truth sample against it: a bad torque that was used, or efforts matched by index
+instead of by name, would show as a wrong step.
+
+Realtime (own process): a command older than ``command_timeout`` makes the plant apply zero
+torque and warn; /plant/ground_truth reports the torque actually applied.
+"""
+from __future__ import annotations
+
+import math
+import os
+import signal
+import subprocess
+import sys
+import time
+from collections import defaultdict
+from pathlib import Path
+from typing import Any, Callable, Iterator
+
+import numpy as np
+import pytest
+import rclpy
+import yaml
+from rclpy.context import Context
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+
+import conftest
+from ftc_control.core.scenario import validate_node
+from ftc_control.core.simulate import Plant, PlantState
+from ftc_control.core.spec import flatten
+
+pytestmark = pytest.mark.slow
+
+JOINTS = ["joint1", "joint2"]
+PEER = "plant_test_peer"
+QOS = QoSProfile(depth=10000, reliability=ReliabilityPolicy.RELIABLE)
+NEWEST = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE)
+THROTTLE_S = 2.1
+TOL = 1e-12
+
+
+def params(**changes: Any) -> dict[str, Any]:
+    return {"/**": {"ros__parameters": {"joints": JOINTS}},
+            "plant_simulator": {"ros__parameters": {
+                "publish_effort": True, "wait_for_nodes": [PEER], **changes}}}
+
+
+def core_plant(doc: dict[str, Any]) -> Plant:
+    flat = flatten(doc["/**"]["ros__parameters"])
+    flat.update(flatten(doc["plant_simulator"]["ros__parameters"]))
+    return Plant.from_params(validate_node("plant_simulator", flat))
+
+
+def torque(stamp_ns: int, names: list[str], effort: list[float]) -> JointState:
+    msg = JointState()
+    msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(stamp_ns, 10**9)
+    msg.name = list(names)
+    msg.effort = [float(x) for x in effort]
+    return msg
+
+
+def stamp_of(msg: JointState) -> int:
+    return msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec
+
+
+class Rig:
+    """A plant process and the test's peer (torque publisher, state recorders)."""
+
+    def __init__(self, domain: int, workdir: Path, doc: dict[str, Any],
+                 on_measurement: Callable[[JointState], None] | None = None) -> None:
+        path = workdir / "plant.yaml"
+        path.write_text(yaml.safe_dump(doc))
+        env = dict(os.environ, ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
+                   PYTHONUNBUFFERED="1", RCUTILS_LOGGING_BUFFERED_STREAM="0")
+        self.log_path = workdir / "plant_simulator.log"
+        self._log = open(self.log_path, "wb")
+        self.ctx = Context()
+        rclpy.init(context=self.ctx, domain_id=domain, args=[])
+        self.node = Node(PEER, context=self.ctx)
+        self.executor = SingleThreadedExecutor(context=self.ctx)
+        self.executor.add_node(self.node)
+        self.truth: list[JointState] = []
+        self.measured: list[JointState] = []
+        self.pub = self.node.create_publisher(JointState, "/ftc_controller/torque", QOS)
+        self.node.create_subscription(JointState, "/plant/ground_truth", self.truth.append, QOS)
+        self.node.create_subscription(JointState, "/joint_states", self.measured.append, QOS)
+        self.node.create_subscription(Clock, "/clock", lambda _: None, QOS)
+        if on_measurement is not None:
+            self.node.create_subscription(JointState, "/joint_states", on_measurement, NEWEST)
+        self.warned: dict[str, float] = defaultdict(lambda: -math.inf)
+        self.proc = subprocess.Popen(
+            [sys.executable, "-m", "ftc_control.nodes.plant_simulator", "--ros-args",
+             "--params-file", str(path)], env=env, stdout=self._log, stderr=subprocess.STDOUT,
+            stdin=subprocess.DEVNULL)
+
+    def spin_until(self, cond: Callable[[], bool], timeout: float) -> bool:
+        deadline = time.monotonic() + timeout
+        while not cond():
+            if time.monotonic() > deadline or self.proc.poll() is not None:
+                return cond()
+            self.executor.spin_once(timeout_sec=0.005)
+        return True
+
+    def log(self, since: int = 0) -> str:
+        return self.log_path.read_bytes()[since:].decode(errors="replace")
+
+    def mark(self) -> int:
+        return self.log_path.stat().st_size
+
+    def wait_log(self, text: str, since: int, timeout: float = 5.0) -> str:
+        ok = self.spin_until(lambda: text in self.log(since), timeout)
+        assert ok, f"{text!r} not in the log:\n{self.log(since)}"
+        return next(line for line in self.log(since).splitlines() if text in line)
+
+    def fresh_warning(self, kind: str) -> None:
+        """Wait until the node's throttle lets a warning of this kind through again."""
+        self.spin_until(lambda: time.monotonic() > self.warned[kind] + THROTTLE_S, THROTTLE_S)
+        self.warned[kind] = time.monotonic()
+
+    def newest(self) -> int:
+        return max(stamp_of(m) for m in self.truth)
+
+    def close(self) -> int:
+        self.executor.shutdown(timeout_sec=0)
+        self.node.destroy_node()
+        rclpy.try_shutdown(context=self.ctx)
+        if self.proc.poll() is None:
+            self.proc.send_signal(signal.SIGINT)
+        try:
+            return self.proc.wait(timeout=5)
+        finally:
+            if self.proc.poll() is None:
+                self.proc.kill()
+            self._log.close()
+
+
+def assert_all_finite(rig: Rig) -> None:
+    for msg in rig.truth + rig.measured:
+        values = np.concatenate([msg.position, msg.velocity, msg.effort])
+        assert np.all(np.isfinite(values)), f"non-finite state published: {msg}"
+
+
+# --------------------------------------------------------------------------- lockstep
+
+LOCKSTEP = params()
+
+
+class Lockstep:
+    """The lockstep plant and the test's copy of its state."""
+
+    def __init__(self, rig: Rig) -> None:
+        self.rig = rig
+        self.plant = core_plant(LOCKSTEP)
+        self.state: PlantState = self.plant.init()
+        ok = rig.spin_until(lambda: bool(rig.truth), 30.0)   # sample 0 is re-sent until answered
+        assert ok, f"no sample 0 from the plant:\n{rig.log()}"
+
+    def step(self, names: list[str], effort: list[float], tau: list[float]) -> JointState:
+        """Answer the current sample with (names, effort); the plant's next ground truth,
+        checked against the core plant stepped with ``tau`` (the efforts in JOINTS order)."""
+        k, s = self.state.k, self.state.stamp_ns
+        assert self.rig.newest() == s
+        self.rig.pub.publish(torque(s, names, effort))
+        self.state = self.plant.step(self.state, np.asarray(tau, float))
+        nxt = self.state.stamp_ns
+        ok = self.rig.spin_until(lambda: any(stamp_of(m) == nxt for m in self.rig.truth)
+                                 and any(stamp_of(m) == nxt for m in self.rig.measured), 5.0)
+        assert ok, f"the plant did not step from sample {k}:\n{self.rig.log()[-2000:]}"
+        gt = next(m for m in self.rig.truth if stamp_of(m) == nxt)
+        assert list(gt.name) == JOINTS
+        np.testing.assert_array_equal(gt.effort, tau)
+        np.testing.assert_allclose(gt.position, self.state.q, rtol=0, atol=TOL)
+        np.testing.assert_allclose(gt.velocity, self.state.v, rtol=0, atol=TOL)
+        js = next(m for m in self.rig.measured if stamp_of(m) == nxt)
+        np.testing.assert_array_equal(js.position, gt.position)       # no sensor model here
+        np.testing.assert_array_equal(js.effort, tau)                 # publish_effort: true
+        return gt
+
+
+@pytest.fixture(scope="module")
+def lockstep(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Lockstep]:
+    domain, fd = conftest.claim_domain_id()
+    rig = Rig(domain, tmp_path_factory.mktemp("plant_lockstep"), LOCKSTEP)
+    closed = False
+    try:
+        yield Lockstep(rig)
+        assert_all_finite(rig)
+        closed = True
+        assert rig.close() == 0, rig.log()
+    finally:
+        if not closed:
+            rig.close()
+        os.close(fd)
+
+
+def test_torque_is_applied_by_joint_name(lockstep: Lockstep) -> None:
+    lockstep.step(JOINTS, [0.5, -0.25], [0.5, -0.25])
+    lockstep.step(["joint2", "joint1"], [0.3, -0.6], [-0.6, 0.3])            # reordered
+    lockstep.step(["gripper", "joint2", "wheel", "joint1"], [9.0, 0.1, 8.0, 0.2],
+                  [0.2, 0.1])                                                  # extra joints
+
+
+BAD_TORQUE = [
+    ("unknown_joints", ["elbow", "wrist"], [1.0, 2.0], "lacks joints ['joint1', 'joint2']"),
+    ("nan_and_inf", JOINTS, [math.nan, math.inf], "without finite efforts"),
+    ("wrong_length", JOINTS, [1.0], "JointState.effort has 1 values for 2 names"),
+    ("duplicate_name", ["joint1", "joint1", "joint2"], [1.0, 1.0, 2.0],
+     "duplicate joint names ['joint1']"),
+]
+
+
+@pytest.mark.parametrize("names, effort, text", [c[1:] for c in BAD_TORQUE],
+                         ids=[c[0] for c in BAD_TORQUE])
+def test_bad_torque_is_ignored_with_a_warning(lockstep: Lockstep, names: list[str],
+                                              effort: list[float], text: str) -> None:
+    """The bad torque answers the current sample but must not move the plant: the good one
+    sent after it does (if the bad one had been used, the good one would come too late)."""
+    rig = lockstep.rig
+    rig.fresh_warning(text.split(" [")[0])
+    mark = rig.mark()
+    rig.pub.publish(torque(lockstep.state.stamp_ns, names, effort))
+    line = rig.wait_log(text, mark)
+    assert "WARN" in line and "ignoring torque" in line, line
+    lockstep.step(JOINTS, [0.1, 0.2], [0.1, 0.2])
+
+
+def test_torque_for_a_sample_not_published_yet_is_ignored(lockstep: Lockstep) -> None:
+    rig = lockstep.rig
+    mark = rig.mark()
+    rig.pub.publish(torque(lockstep.state.stamp_ns + 10**9, JOINTS, [5.0, 5.0]))
+    assert "WARN" in rig.wait_log("answers no sample published yet", mark)
+    lockstep.step(JOINTS, [0.1, -0.2], [0.1, -0.2])
+
+
+# --------------------------------------------------------------------------- realtime
+
+RATE_HZ = 200.0
+TIMEOUT = 0.1
+
+
+def test_realtime_command_timeout_applies_zero_torque(ros_domain: int, tmp_path: Path) -> None:
+    """A controller that answers for a while, then stops: the plant holds the last torque for
+    command_timeout, then applies (and reports) zero torque with a warning. A torque stamped
+    for a sample not published yet is ignored; answers to the current samples are taken again."""
+    answer: dict[str, Any] = {"effort": None, "last": None}
+    rig: Rig
+
+    def on_measurement(msg: JointState) -> None:
+        if answer["effort"] is not None:
+            rig.pub.publish(torque(stamp_of(msg), JOINTS, answer["effort"]))
+            answer["last"] = stamp_of(msg)
+
+    doc = params(timing_mode="realtime", rate_hz=RATE_HZ, command_timeout=TIMEOUT)
+    rig = Rig(ros_domain, tmp_path, doc, on_measurement)
+    period = int(round(1e9 / RATE_HZ))
+    try:
+        tau0 = [1.5, -0.7]
+        answer["effort"] = tau0
+        assert rig.spin_until(lambda: len(rig.truth) > 80, 30.0), rig.log()
+        # a warning before the outage (the peer slower than command_timeout while starting)
+        # would hold the one under test back: answer until the throttle has let go of it
+        if "no torque command" in rig.log():
+            rig.spin_until(lambda: False, THROTTLE_S)
+        answer["effort"] = None
+        s_last = answer["last"]
+        mark = rig.mark()
+        assert rig.spin_until(lambda: rig.newest() > s_last + 3 * TIMEOUT * 1e9, 10.0)
+        line = rig.wait_log("no torque command for", mark)
+        assert "WARN" in line and "applying zero torque" in line, line
+        eff = {stamp_of(m): list(m.effort) for m in rig.truth}
+        held = [s for s in eff if s_last + period < s <= s_last + TIMEOUT * 1e9 - period]
+        zero = [s for s in eff if s > s_last + TIMEOUT * 1e9 + 2 * period]
+        assert len(held) >= 10 and len(zero) >= 20, (len(held), len(zero))
+        assert all(eff[s] == tau0 for s in held), [eff[s] for s in held]   # zero-order hold
+        assert all(eff[s] == [0.0, 0.0] for s in zero), [eff[s] for s in zero]
+
+        mark = rig.mark()
+        future = rig.newest() + 10**9
+        n = len(rig.truth)
+        rig.pub.publish(torque(future, JOINTS, [5.0, 5.0]))
+        assert rig.spin_until(lambda: len(rig.truth) > n + 40, 5.0)
+        assert all(list(m.effort) == [0.0, 0.0] for m in rig.truth[n:]), rig.truth[-1]
+        assert "WARN" in rig.wait_log("answers no sample published yet", mark)
+
+        tau1 = [-1.0, 1.0]
+        answer["effort"] = tau1                        # the controller is back
+        n = len(rig.truth)
+        assert rig.spin_until(lambda: len(rig.truth) > n + 40, 5.0)
+        assert list(rig.truth[-1].effort) == tau1, rig.truth[-1]
+        answer["effort"] = None
+        assert_all_finite(rig)
+        rig.proc.send_signal(signal.SIGINT)
+        assert rig.proc.wait(timeout=2.0) == 0
+        assert "loop latency p50" in rig.log()
+    finally:
+        rig.close()

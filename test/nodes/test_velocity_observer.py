@@ -1,0 +1,431 @@
+"""velocity_observer as a process: joints picked by name out of a larger JointState; bad input.
+
+One observer process for the module (``model_free``, ``realtime``: a best-effort sensor-data
+subscription, header stamps as the time base) and one rclpy peer of the test on the module's own
+ROS domain. The peer publishes rclpy ``JointState`` objects (rclpy's serializer, not the
+package's encoder) and reads the estimates back through rclpy's deserializer.
+
+The stream is a ramp ``q_i(t) = q0_i + c_i t`` on 7 arm joints with distinct slopes ``c_i``, in
+a message of 9 names (2 fingers besides). The model-free observer (super-twisting, implicit step)
+recovers ``p̂2_i = c_i`` and ``p̂1_i = q_i`` to round-off in finite time, and stays there as long
+as it only sees ramp samples. So once converged, any later output off the ramp shows a message
+that was used when it should have been ignored, or joints matched by index instead of by name.
+"""
+from __future__ import annotations
+
+import math
+import os
+import signal
+import subprocess
+import sys
+import time
+from collections import defaultdict
+from pathlib import Path
+from typing import Callable, Iterator
+
+import numpy as np
+import pytest
+import rclpy
+from rclpy.context import Context
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import JointState
+
+import conftest
+
+pytestmark = pytest.mark.slow
+
+ARM = [f"panda_joint{i}" for i in range(1, 8)]
+FINGERS = ["panda_finger_joint1", "panda_finger_joint2"]
+ALL9 = ARM[:3] + FINGERS[:1] + ARM[3:] + FINGERS[1:]    # fingers among the arm joints
+ASKED = ["panda_joint3", "panda_joint1", "panda_joint7", "panda_joint5", "panda_joint2",
+         "panda_joint6", "panda_joint4"]
+SLOPE = dict(zip(ARM, [0.3, -0.5, 0.7, 1.1, -1.3, 0.2, 0.9]))          # c_i (rad/s)
+OFFSET = dict(zip(ARM, [0.1, -0.2, 0.3, -0.4, 0.5, -0.6, 0.7]))        # q0_i (rad)
+FINGER_POS = 0.04                                                       # m, constant
+T0_NS = 1_000 * 10**9            # stream origin (stamps are never 0: 0 means "use receive time")
+PERIOD_NS = 10_000_000           # 100 Hz
+MAX_GAP = 0.2                    # s
+CONVERGE = 80                    # samples: the ramp is recovered exactly after ~50 (0.5 s)
+THROTTLE_S = 2.1                 # the nodes' warning throttle period (2 s) and some margin
+QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
+TOL = 1e-9
+
+PARAMS = f"""\
+velocity_observer:
+  ros__parameters:
+    joints: {ASKED}
+    observer_type: model_free
+    timing_mode: realtime
+    beta1: 0.5
+    beta2: 0.0
+    accel_bound: {[20.0] * 7}
+    max_gap: {MAX_GAP}
+"""
+
+
+def ramp(stamp_ns: int, names: list[str]) -> list[float]:
+    """Positions of ``names`` at ``stamp_ns`` on the test's ramp (fingers constant)."""
+    t = (stamp_ns - T0_NS) * 1e-9
+    return [OFFSET[n] + SLOPE[n] * t if n in SLOPE else FINGER_POS for n in names]
+
+
+def joint_state(stamp_ns: int, names: list[str], position: list[float],
+                velocity: list[float] | None = None) -> JointState:
+    msg = JointState()
+    msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(stamp_ns, 10**9)
+    msg.name = list(names)
+    msg.position = [float(x) for x in position]
+    msg.velocity = [float(x) for x in (velocity or [])]
+    return msg
+
+
+def stamp_of(msg: JointState) -> int:
+    return msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec
+
+
+class Rig:
+    """The observer process, the test's peer node, and the stream's clock."""
+
+    def __init__(self, domain: int, workdir: Path, params_text: str = PARAMS,
+                 names: list[str] = ALL9) -> None:
+        params = workdir / "observer.yaml"
+        params.write_text(params_text)
+        env = dict(os.environ, ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
+                   PYTHONUNBUFFERED="1", RCUTILS_LOGGING_BUFFERED_STREAM="0")
+        self.log_path = workdir / "velocity_observer.log"
+        self._log = open(self.log_path, "wb")
+        self.proc = subprocess.Popen(
+            [sys.executable, "-m", "ftc_control.nodes.velocity_observer", "--ros-args",
+             "--params-file", str(params)], env=env, stdout=self._log, stderr=subprocess.STDOUT,
+            stdin=subprocess.DEVNULL)
+        self.ctx = Context()
+        rclpy.init(context=self.ctx, domain_id=domain, args=[])
+        self.node = Node("observer_test_peer", context=self.ctx)
+        self.executor = SingleThreadedExecutor(context=self.ctx)
+        self.executor.add_node(self.node)
+        self.outputs: list[JointState] = []
+        self.pub = self.node.create_publisher(JointState, "/joint_states", QOS)
+        self.torque_pub = self.node.create_publisher(JointState, "/ftc_controller/torque", QOS)
+        self.sub = self.node.create_subscription(
+            JointState, "/velocity_observer/joint_states", self.outputs.append, QOS)
+        self.k = 0                      # index of the next ramp sample
+        self.warned: dict[str, float] = defaultdict(lambda: -math.inf)
+        ok = self.spin_until(lambda: self.proc.poll() is not None or (
+            self.pub.get_subscription_count() > 0 and self.sub.get_publisher_count() > 0), 30.0)
+        assert ok and self.proc.poll() is None, f"observer did not come up:\n{self.log()}"
+        # best effort: the very first samples may be lost while matching completes
+        first = len(self.outputs)
+        deadline = time.monotonic() + 10.0
+        while len(self.outputs) == first:
+            assert time.monotonic() < deadline, f"no estimate:\n{self.log()}"
+            self.send(self.sample(names))
+            self.spin_until(lambda: len(self.outputs) > first, 0.2)
+
+    # -- plumbing --------------------------------------------------------------------------
+    def spin_until(self, cond: Callable[[], bool], timeout: float) -> bool:
+        deadline = time.monotonic() + timeout
+        while not cond():
+            if time.monotonic() > deadline:
+                return False
+            self.executor.spin_once(timeout_sec=0.01)
+        return True
+
+    def log(self, since: int = 0) -> str:
+        return self.log_path.read_bytes()[since:].decode(errors="replace")
+
+    def mark(self) -> int:
+        return self.log_path.stat().st_size
+
+    def wait_log(self, text: str, since: int, timeout: float = 5.0) -> str:
+        deadline = time.monotonic() + timeout
+        while text not in self.log(since):
+            assert time.monotonic() < deadline, f"{text!r} not in the log:\n{self.log(since)}"
+            time.sleep(0.02)
+        return next(line for line in self.log(since).splitlines() if text in line)
+
+    def fresh_warning(self, template: str) -> None:
+        """Sleep until the node's throttle lets a warning of this kind through again."""
+        wait = self.warned[template] + THROTTLE_S - time.monotonic()
+        if wait > 0:
+            time.sleep(wait)
+        self.warned[template] = time.monotonic()
+
+    def send(self, msg: JointState) -> None:
+        self.pub.publish(msg)
+
+    def answer(self, stamp_ns: int, after: int, timeout: float = 5.0) -> JointState:
+        """The first estimate stamped ``stamp_ns`` among outputs[after:]."""
+        def found() -> JointState | None:
+            return next((m for m in self.outputs[after:] if stamp_of(m) == stamp_ns), None)
+        ok = self.spin_until(lambda: found() is not None, timeout)
+        assert ok, f"no estimate for stamp {stamp_ns}:\n{self.log()[-3000:]}"
+        return found()
+
+    def settle(self) -> None:
+        """Spin a little so that anything still in flight arrives."""
+        self.spin_until(lambda: False, 0.1)
+
+    # -- the stream ------------------------------------------------------------------------
+    def stamp(self, k: int | None = None) -> int:
+        return T0_NS + (self.k if k is None else k) * PERIOD_NS
+
+    def sample(self, names: list[str] = ALL9) -> JointState:
+        """The next ramp sample (advances the stream)."""
+        s = self.stamp()
+        self.k += 1
+        return joint_state(s, names, ramp(s, names))
+
+    def good(self, n: int = 1, names: list[str] = ALL9) -> JointState:
+        """Send ``n`` ramp samples one at a time, each answered; the last estimate."""
+        out = None
+        for _ in range(n):
+            before = len(self.outputs)
+            msg = self.sample(names)
+            self.send(msg)
+            out = self.answer(stamp_of(msg), before)
+        assert out is not None
+        return out
+
+    def close(self) -> int:
+        self.executor.shutdown(timeout_sec=0)
+        self.node.destroy_node()
+        rclpy.try_shutdown(context=self.ctx)
+        if self.proc.poll() is None:
+            self.proc.send_signal(signal.SIGINT)
+        try:
+            return self.proc.wait(timeout=5)
+        finally:
+            if self.proc.poll() is None:
+                self.proc.kill()
+            self._log.close()
+
+
+@pytest.fixture(scope="module")
+def rig(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Rig]:
+    domain, fd = conftest.claim_domain_id()
+    r = None
+    try:
+        r = Rig(domain, tmp_path_factory.mktemp("velocity_observer"))
+        yield r
+        assert r.close() == 0, r.log()
+        r = None
+    finally:
+        if r is not None:
+            r.close()
+        os.close(fd)
+
+
+@pytest.fixture(autouse=True)
+def nothing_non_finite_goes_out(rig: Rig) -> Iterator[None]:
+    start = len(rig.outputs)
+    yield
+    rig.settle()
+    for msg in rig.outputs[start:]:
+        values = np.concatenate([msg.position, msg.velocity, msg.effort])
+        assert np.all(np.isfinite(values)), f"non-finite estimate published: {msg}"
+        assert list(msg.name) == ASKED
+
+
+def assert_on_ramp(msg: JointState, stamp_ns: int) -> None:
+    """The estimate is the converged one: p̂1 = q, p̂2 = c, in the asked order."""
+    assert stamp_of(msg) == stamp_ns
+    assert list(msg.name) == ASKED
+    np.testing.assert_allclose(msg.velocity, [SLOPE[n] for n in ASKED], rtol=0, atol=TOL)
+    np.testing.assert_allclose(msg.position, ramp(stamp_ns, ASKED), rtol=0, atol=TOL)
+
+
+def assert_reset(msg: JointState, stamp_ns: int) -> None:
+    """The estimator restarted at this sample: p̂1 = q, p̂2 = 0."""
+    assert stamp_of(msg) == stamp_ns
+    np.testing.assert_array_equal(msg.position, ramp(stamp_ns, ASKED))
+    np.testing.assert_array_equal(msg.velocity, np.zeros(len(ASKED)))
+
+
+# --------------------------------------------------------------------------- selection
+
+
+def test_seven_of_nine_joints_in_the_asked_order(rig: Rig) -> None:
+    """Issue 6: 9 names (7 arm joints, 2 fingers), the observer asked for the 7 in another
+    order: the output carries the 7 asked names in the asked order, values matched by name."""
+    rig.good(CONVERGE)
+    for _ in range(5):
+        s = rig.stamp()
+        assert_on_ramp(rig.good(), s)
+    # a NaN on a finger (an interface the observer was not asked for) does not matter
+    s = rig.stamp()
+    rig.k += 1
+    before = len(rig.outputs)
+    rig.send(joint_state(s, ALL9, [math.nan if n in FINGERS else q
+                                   for n, q in zip(ALL9, ramp(s, ALL9))]))
+    assert_on_ramp(rig.answer(s, before), s)
+
+
+def test_names_in_any_order_and_extra_joints_match_by_name(rig: Rig) -> None:
+    rig.good(CONVERGE)
+    rng = np.random.default_rng(3)
+    extra = ["base_wheel_left", "base_wheel_right"]
+    for i in range(12):
+        names = list(ALL9 + extra if i % 2 else ALL9)
+        rng.shuffle(names)
+        s = rig.stamp()
+        assert_on_ramp(rig.good(names=names), s)
+
+
+# --------------------------------------------------------------------------- bad input
+
+
+def _with(names: list[str], **changes: float) -> Callable[[int], JointState]:
+    """A sample at a stamp with some positions replaced."""
+    def build(s: int) -> JointState:
+        q = [changes.get(n, v) for n, v in zip(names, ramp(s, names))]
+        return joint_state(s, names, q)
+    return build
+
+
+def _wrong_length(s: int) -> JointState:
+    return joint_state(s, ALL9, ramp(s, ALL9)[:-1])
+
+
+def _no_positions(s: int) -> JointState:
+    return joint_state(s, ALL9, [], velocity=[0.0] * len(ALL9))
+
+
+# (case, message builder, stamped like the last good sample?, text the warning must contain)
+BAD_INPUT = [
+    ("nan_and_inf_position", _with(ALL9, panda_joint2=math.nan, panda_joint5=math.inf), False,
+     "non-finite position"),
+    ("wrong_length", _wrong_length, False, "JointState.position has 8 values for 9 names"),
+    ("missing_joint", _with([n for n in ALL9 if n != "panda_joint4"]), 1,
+     "lacks joints ['panda_joint4']"),
+    ("duplicate_name", _with([n if n != FINGERS[0] else "panda_joint2" for n in ALL9]), 1,
+     "duplicate joint names ['panda_joint2']"),
+    ("no_positions", _no_positions, False, "no positions"),
+    ("same_stamp_other_values", _with(ALL9, panda_joint1=0.5, panda_joint6=-0.5), True,
+     "same stamp, different values"),
+]
+
+
+@pytest.mark.parametrize("build, same_stamp, text", [c[1:] for c in BAD_INPUT],
+                         ids=[c[0] for c in BAD_INPUT])
+def test_bad_input_is_ignored_with_a_warning(rig: Rig, build: Callable[[int], JointState],
+                                             same_stamp: bool, text: str) -> None:
+    """Each kind of bad /joint_states message: a warning that names the problem, no estimate
+    for it, the estimator not disturbed (the next good sample is still on the ramp)."""
+    rig.good(CONVERGE)
+    rig.fresh_warning(text)
+    mark = rig.mark()
+    if same_stamp:
+        bad_stamp = rig.stamp(rig.k - 1)            # the last good sample's stamp
+    else:
+        bad_stamp = rig.stamp()
+        rig.k += 1
+    answers_before = sum(stamp_of(m) == bad_stamp for m in rig.outputs)
+    rig.send(build(bad_stamp))
+    line = rig.wait_log(text, mark)
+    assert "WARN" in line, line
+    s = rig.stamp()
+    assert_on_ramp(rig.good(), s)                   # still running, and undisturbed
+    assert sum(stamp_of(m) == bad_stamp for m in rig.outputs) == answers_before
+
+
+def test_exact_duplicate_is_answered_with_the_same_estimate(rig: Rig) -> None:
+    """A repeated message (same stamp, same positions) gets the previous estimate again,
+    with a warning (realtime: nothing should publish a sample twice), and no step."""
+    rig.good(CONVERGE)
+    s = rig.stamp(rig.k - 1)
+    first = next(m for m in reversed(rig.outputs) if stamp_of(m) == s)
+    mark, before = rig.mark(), len(rig.outputs)
+    rig.send(joint_state(s, ALL9, ramp(s, ALL9)))
+    again = rig.answer(s, before)
+    assert (list(again.position), list(again.velocity)) == (list(first.position),
+                                                            list(first.velocity))
+    assert "WARN" in rig.wait_log("duplicate sample", mark)
+    s = rig.stamp()
+    assert_on_ramp(rig.good(), s)
+
+
+# --------------------------------------------------------------------------- resets
+
+
+def test_gap_longer_than_max_gap_resets_with_a_warning(rig: Rig) -> None:
+    rig.good(CONVERGE)
+    rig.k += int(MAX_GAP * 1e9 / PERIOD_NS) + 5     # a dropout of 0.25 s > max_gap
+    mark = rig.mark()
+    s = rig.stamp()
+    assert_reset(rig.good(), s)
+    assert "WARN" in rig.wait_log("gap longer than max_gap", mark)
+    rig.good(CONVERGE)
+    s = rig.stamp()
+    assert_on_ramp(rig.good(), s)
+
+
+@pytest.mark.parametrize("back", ["bag_loop", "out_of_order"])
+def test_time_going_backwards_resets_with_a_warning(rig: Rig, back: str) -> None:
+    """A bag that loops (or a simulator reset) jumps back to the start; a sample out of order
+    lands between two earlier ones. Either way: reset at that sample, a warning, and the
+    estimate converges again from there."""
+    rig.good(CONVERGE)
+    rig.fresh_warning("backwards")
+    last = rig.stamp(rig.k - 1)
+    s = T0_NS if back == "bag_loop" else last - 3 * PERIOD_NS // 2
+    mark, before = rig.mark(), len(rig.outputs)
+    rig.send(joint_state(s, ALL9, ramp(s, ALL9)))
+    assert_reset(rig.answer(s, before), s)
+    line = rig.wait_log("stamp jumped backwards", mark)
+    assert "WARN" in line and "reset" in line, line
+    if back == "bag_loop":
+        rig.k = 1                                    # the loop starts over
+    rig.good(CONVERGE)
+    s = rig.stamp()
+    assert_on_ramp(rig.good(), s)
+
+
+def test_a_repeated_problem_is_warned_once_per_throttle_period(rig: Rig) -> None:
+    """Ten bad messages of one kind in a row: one warning, all ignored."""
+    text = "duplicate joint names ['panda_joint2']"
+    build = dict((c[0], c[1]) for c in BAD_INPUT)["duplicate_name"]
+    rig.good(CONVERGE)
+    rig.fresh_warning(text)
+    mark = rig.mark()
+    for _ in range(10):
+        rig.send(build(rig.stamp()))
+        rig.k += 1
+    s = rig.stamp()
+    assert_on_ramp(rig.good(), s)
+    rig.wait_log(text, mark)
+    assert sum(text in line for line in rig.log(mark).splitlines()) == 1, rig.log(mark)
+
+
+def test_model_based_observer_ignores_bad_torque_with_a_warning(ros_domain: int,
+                                                               tmp_path: Path) -> None:
+    """Observer (27) with its nominal model reads the torque command: a torque for joints it
+    does not know, or with non-finite efforts, is ignored with a warning; it keeps answering."""
+    joints = ["joint1", "joint2"]
+    params = ("velocity_observer:\n  ros__parameters:\n    observer_type: finite_time\n"
+              "    timing_mode: realtime\n")
+    obs = Rig(ros_domain, tmp_path, params, names=joints)
+    code = None
+    try:
+        assert obs.spin_until(lambda: obs.torque_pub.get_subscription_count() > 0, 10.0)
+        obs.good(10, names=joints)
+        cases = [(["elbow", "wrist"], [1.0, 2.0], "lacks joints ['joint1', 'joint2']"),
+                 (joints, [math.nan, math.inf], "without finite efforts")]
+        for names, effort, text in cases:
+            mark = obs.mark()
+            msg = JointState()
+            msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(obs.stamp(obs.k - 1), 10**9)
+            msg.name, msg.effort = names, effort
+            obs.torque_pub.publish(msg)
+            line = obs.wait_log(text, mark)
+            assert "WARN" in line and "ignoring torque message" in line, line
+            obs.good(5, names=joints)
+        obs.settle()
+        assert "not finite" not in obs.log()        # no NaN reached U or the estimate
+        for out in obs.outputs:
+            assert list(out.name) == joints
+            assert np.all(np.isfinite(np.concatenate([out.position, out.velocity])))
+    finally:
+        code = obs.close()
+    assert code == 0, obs.log()
