@@ -20,12 +20,18 @@ from ftc_control.errors import FtcInputError
 from ftc_control.nodes.joint_state import JointSelector, JointStateArrays, decode_joint_state
 from ftc_control.nodes.params import ParameterBinding, declare_table
 
-#: Reliable, volatile, deep enough that nothing is dropped: the lockstep topics. With measured
-#: velocity the plant and the controller do not wait for the observer, which may fall behind
-#: by seconds of samples; every one of them must still reach it, in order.
+#: Lockstep subscriptions: reliable, volatile, and deep enough that nothing is dropped. With
+#: measured velocity the plant and the controller do not wait for the observer, which may fall
+#: behind by seconds of samples; every one of them must still reach it, in order. (A sample is
+#: acknowledged once it is in the reader's history, so the writers can stay shallow.)
 RELIABLE = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10000,
                       reliability=ReliabilityPolicy.RELIABLE,
                       durability=DurabilityPolicy.VOLATILE)
+#: Publishers of the control topics: reliable, volatile; a deep writer history costs about
+#: 5x per publish (17 µs instead of 3.6 µs measured here) and buys nothing.
+PUBLISH = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
+                     reliability=ReliabilityPolicy.RELIABLE,
+                     durability=DurabilityPolicy.VOLATILE)
 #: Best effort accepts reliable and best-effort publishers (joint_state_broadcaster, bags).
 SENSOR = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=qos_profile_sensor_data.depth,
                     reliability=ReliabilityPolicy.BEST_EFFORT,

@@ -30,8 +30,8 @@ from ftc_control.core.control import Controller
 from ftc_control.core.scenario import build_node_objects
 from ftc_control.core.simulate import stamp_seconds
 from ftc_control.errors import FtcInputError
-from ftc_control.nodes.common import (RELIABLE, Throttle, bind_parameters, decode_positions,
-                                      finite_or_zero, input_qos)
+from ftc_control.nodes.common import (PUBLISH, RELIABLE, Throttle, bind_parameters,
+                                      decode_positions, finite_or_zero, input_qos)
 from ftc_control.nodes.joint_state import (JointSelector, JointStateEncoder, decode_joint_state,
                                            encode_float64_multi_array)
 from ftc_control.nodes.runtime import run_node
@@ -67,8 +67,8 @@ class FtcControllerNode(Node):
         self.v_by_stamp: OrderedDict[int, np.ndarray] = OrderedDict()
         self.last_stamp: int | None = None
         qos = input_qos(p["timing_mode"])
-        self.pub_tau = self.create_publisher(JointState, "~/torque", RELIABLE)
-        self.pub_ref = self.create_publisher(JointState, "~/reference", RELIABLE)
+        self.pub_tau = self.create_publisher(JointState, "~/torque", PUBLISH)
+        self.pub_ref = self.create_publisher(JointState, "~/reference", PUBLISH)
         self.pub_cmd = (self.create_publisher(Float64MultiArray, p["command_topic"], 10)
                         if p["command_topic"] else None)
         self.create_subscription(JointState, "joint_states", self._on_joint_states, qos,

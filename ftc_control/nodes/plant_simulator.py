@@ -37,7 +37,7 @@ from std_msgs.msg import Float64MultiArray
 
 from ftc_control.core.simulate import Plant, PlantState, stamp_seconds
 from ftc_control.errors import FtcInputError
-from ftc_control.nodes.common import RELIABLE, Throttle, bind_parameters, input_qos
+from ftc_control.nodes.common import PUBLISH, RELIABLE, Throttle, bind_parameters, input_qos
 from ftc_control.nodes.joint_state import (JointSelector, JointStateEncoder, decode_joint_state,
                                            encode_clock, encode_float64_multi_array)
 from ftc_control.nodes.runtime import run_node
@@ -68,9 +68,9 @@ class PlantSimulator(Node):
                           if self.p["max_duration"] > 0 else None)
         self.done = False
 
-        self.pub_js = self.create_publisher(JointState, "joint_states", RELIABLE)
-        self.pub_gt = self.create_publisher(JointState, "plant/ground_truth", RELIABLE)
-        self.pub_clock = self.create_publisher(Clock, "/clock", RELIABLE) if self.lockstep else None
+        self.pub_js = self.create_publisher(JointState, "joint_states", PUBLISH)
+        self.pub_gt = self.create_publisher(JointState, "plant/ground_truth", PUBLISH)
+        self.pub_clock = self.create_publisher(Clock, "/clock", PUBLISH) if self.lockstep else None
         self.sub_tau = self.create_subscription(
             JointState, "ftc_controller/torque", self._on_torque,
             RELIABLE if self.lockstep else input_qos("realtime"), raw=True)

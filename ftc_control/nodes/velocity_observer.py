@@ -37,7 +37,7 @@ from ftc_control.core import timebase as tb
 from ftc_control.core.observe import VelocityObserver, commanded_acceleration
 from ftc_control.core.scenario import build_node_objects
 from ftc_control.errors import FtcInputError
-from ftc_control.nodes.common import RELIABLE, Throttle, bind_parameters, input_qos
+from ftc_control.nodes.common import PUBLISH, RELIABLE, Throttle, bind_parameters, input_qos
 from ftc_control.nodes.joint_state import JointSelector, JointStateEncoder, decode_joint_state
 from ftc_control.nodes.runtime import run_node
 
@@ -77,7 +77,7 @@ class VelocityObserverNode(Node):
         self.u_stamp: int | None = None       # stamp of the torque that gave the held U
         self.queue: deque[bytes] = deque()    # lockstep: samples waiting for that torque
         self.early: dict[int, np.ndarray] = {}  # torques for samples not processed yet
-        self.pub = self.create_publisher(JointState, "~/joint_states", RELIABLE)
+        self.pub = self.create_publisher(JointState, "~/joint_states", PUBLISH)
         self.create_subscription(JointState, "joint_states", self._on_joint_states,
                                  input_qos(p["timing_mode"]), raw=True)
         if not self.est.model_free:
