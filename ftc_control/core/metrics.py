@@ -17,6 +17,8 @@ from ftc_control.errors import FtcInputError
 DEFAULT_TRANSIENT = 1.0
 #: |e| must stay below this for the run to count as settled (rad).
 DEFAULT_SETTLING_TOL = 0.01
+#: ... and stay there for at least this long before the record ends (s).
+DEFAULT_MIN_HOLD = 0.1
 
 
 @dataclass(frozen=True)
@@ -35,7 +37,8 @@ class Window:
         return [float(self.start), float(self.end)]
 
 
-def settling_time(t: np.ndarray, err: np.ndarray, tol: float) -> float | None:
+def settling_time(t: np.ndarray, err: np.ndarray, tol: float, *,
+                  min_hold: float = DEFAULT_MIN_HOLD) -> float | None:
     """First time after which ``|err| <= tol`` holds to the end of the record.
 
     Parameters
@@ -46,17 +49,20 @@ def settling_time(t: np.ndarray, err: np.ndarray, tol: float) -> float | None:
         Error of one joint.
     tol : float
         Tolerance (same unit as ``err``).
+    min_hold : float
+        The error must stay inside for at least this long before the end of the record (s);
+        a run that only enters the band in its last moments has not settled.
 
     Returns
     -------
     float or None
-        The settling time (s), ``t[0]`` if never outside, ``None`` if the last sample is outside.
+        The settling time (s), ``t[0]`` if never outside, ``None`` if not settled.
     """
     outside = np.nonzero(np.abs(err) > tol)[0]
     if outside.size == 0:
         return float(t[0])
     last = int(outside[-1])
-    if last + 1 >= t.shape[0]:
+    if last + 1 >= t.shape[0] or t[-1] - t[last + 1] < min_hold:
         return None
     return float(t[last + 1])
 
@@ -129,6 +135,7 @@ def compute_metrics(t: np.ndarray, q: np.ndarray, qd: np.ndarray, tau: np.ndarra
             "torque_total_variation_nm": steady.as_list(),
         },
         "settling_tolerance_rad": float(settling_tol),
+        "settling_min_hold_s": DEFAULT_MIN_HOLD,
         "samples": int(t.shape[0]),
         "joints": out_j,
     }

@@ -149,7 +149,8 @@ def write_report(runs: Sequence[RunData], outdir: Path, *,
                                         for r in runs))
     md += ["", "Windows: RMS/max tracking error, RMS velocity-estimation error and torque total "
            "variation use t ≥ 1 s after the start (after the transient); settling time (|e| ≤ "
-           f"{runs[0].metrics()['settling_tolerance_rad']:g} rad for good) and peak torque use "
+           f"{runs[0].metrics()['settling_tolerance_rad']:g} rad from then on, held at least "
+           f"{runs[0].metrics()['settling_min_hold_s']:g} s before the end) and peak torque use "
            "the whole run. Figures: `<scenario>_velocity.png` (paper's Fig. 2/5), "
            "`<scenario>_tracking_error.png` (Fig. 3/6), `<scenario>_torque.png` (Fig. 4/7).", ""]
     md += ["## Metrics", "",

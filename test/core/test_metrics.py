@@ -36,6 +36,11 @@ def test_settling_time_none_when_still_outside_at_the_end() -> None:
     t = np.linspace(0, 1, 11)
     assert settling_time(t, np.r_[np.zeros(10), 1.0], 0.1) is None
     assert settling_time(t, np.r_[1.0, np.zeros(10)], 0.1) == pytest.approx(0.1)
+    # inside only for the last 0.05 s of the record: not settled
+    t = np.linspace(0, 1, 101)
+    late = np.r_[np.ones(96), np.zeros(5)]
+    assert settling_time(t, late, 0.1) is None
+    assert settling_time(t, late, 0.1, min_hold=0.01) == pytest.approx(0.96)
 
 
 @pytest.mark.parametrize("shape_q, n", [((10, 3), 2), ((9, 2), 2)])
