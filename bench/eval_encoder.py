@@ -10,7 +10,10 @@ exactness (lag, then divergence), higher bounds amplify quantization.
 synthetic one: pass ``trajectory(t) -> (q_true, v_true)`` evaluated at the true
 sampling instants.
 
-    .venv/bin/python bench/eval_encoder.py [OUTPUT_DIR]     (default runs/eval_encoder/)
+    .venv/bin/python bench/eval_encoder.py [OUTPUT_DIR] [--plant]   (default runs/eval_encoder/)
+
+``--plant`` uses the two-link plant of the paper (Theorem 3.1's closed loop) instead of the
+synthetic trajectory, with the bounds of its true motion, and adds the model-based (27) row.
 """
 from __future__ import annotations
 
@@ -61,10 +64,37 @@ def sample(trajectory: Callable, duration: float = 6.0, rate: float = 1000.0,
     return t, q_meas, v
 
 
+def plant_run(duration: float = 6.0):  # noqa: ANN201
+    """The two-link plant (Theorem 3.1's closed loop, ftc_state) through the same encoder.
+
+    Returns t, q_meas, v_true, the (27) observer's estimate of the closed loop, and the
+    acceleration and jerk bounds of the true motion after 1 s.
+    """
+    from ftc_control.core.scenario import load_scenario_with, scenario_path
+    from ftc_control.core.simulate import simulate
+    r = simulate(load_scenario_with(scenario_path("ftc_state"), [
+        "plant_simulator:sensor.counts_per_revolution=65536",
+        "plant_simulator:sensor.stamp_jitter=0.0001"]), duration)
+    after = r.t > 1.0
+    acc = np.gradient(r.v, r.t, axis=0)
+    jerk = np.gradient(acc, r.t, axis=0)
+    return (r.t, r.q_meas, r.v, r.p2, np.abs(acc[after]).max(0), np.abs(jerk[after]).max(0))
+
+
 def main() -> None:
-    out = Path(sys.argv[1]) if len(sys.argv) > 1 else ROOT / "runs" / "eval_encoder"
+    global ACC_BOUND, JERK_BOUND
+    args = [a for a in sys.argv[1:] if not a.startswith("--")]
+    out = Path(args[0]) if args else ROOT / "runs" / "eval_encoder"
     out.mkdir(parents=True, exist_ok=True)
-    t, qm, v = sample(synthetic)
+    if "--plant" in sys.argv:
+        t, qm, v, p2_model, ACC_BOUND, JERK_BOUND = plant_run()
+        after = t > 1.0
+        e_m = baselines.rms(p2_model - v, after)
+        e_b = baselines.rms(baselines.backward_difference(t, qm) - v, after)
+        print(f"two-link plant (ftc_state), observer (27) with the model: RMS error "
+              f"{e_m[0]:.4f} {e_m[1]:.4f} rad/s, ratio {e_m[0] / e_b[0]:.3f} {e_m[1] / e_b[1]:.3f}")
+    else:
+        t, qm, v = sample(synthetic)
     t_conv = 1.0
     print("1 kHz, 2^16 counts/rev, ±0.1 ms jitter; RMS velocity error after "
           f"{t_conv:g} s [rad/s]; ratio = observer / backward difference")
@@ -112,9 +142,10 @@ def main() -> None:
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
     fig.tight_layout()
-    fig.savefig(out / "encoder_sweep.png", dpi=110)
+    name = "encoder_sweep_plant.png" if "--plant" in sys.argv else "encoder_sweep.png"
+    fig.savefig(out / name, dpi=110)
     plt.close(fig)
-    print(f"figure: {out / 'encoder_sweep.png'}")
+    print(f"figure: {out / name}")
 
 
 if __name__ == "__main__":
