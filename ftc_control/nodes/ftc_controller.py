@@ -22,6 +22,7 @@ from typing import Any, Sequence
 
 import numpy as np
 from rclpy.context import Context
+from rclpy.duration import Duration
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
@@ -151,6 +152,10 @@ class FtcControllerNode(Node):
         """Publish zero torque once, stamped with the last measurement's stamp."""
         stamp = self.last_stamp if self.last_stamp is not None else 0
         self._publish_torque(stamp, np.zeros(len(self.joints)))
+        # the process ends right after this: let the reliable subscribers acknowledge it
+        for pub in (self.pub_tau, self.pub_cmd):
+            if pub is not None:
+                pub.wait_for_all_acked(Duration(seconds=0.5))
         self.get_logger().info("ftc_controller: published zero torque on shutdown")
 
 

@@ -11,33 +11,25 @@ stamps, clipping, what is ignored, what is published.
 from __future__ import annotations
 
 import math
-import os
 import signal
-import subprocess
-import sys
 import time
-from collections import defaultdict
 from pathlib import Path
-from typing import Any, Callable, Iterator
+from typing import Any, Iterator
 
 import numpy as np
 import pytest
-import rclpy
 import yaml
-from rclpy.context import Context
-from rclpy.executors import SingleThreadedExecutor
-from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.parameter_client import AsyncParameterClient
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
-import conftest
 from ftc_control.core.control import Controller
 from ftc_control.core.scenario import build_node_objects, validate_node
 from ftc_control.core.spec import flatten
 from ftc_control.core.simulate import stamp_seconds
+from ftc_testing.node_harness import NodeRig, joint_state, module_rig, stamp_of
 
 pytestmark = pytest.mark.slow
 
@@ -51,7 +43,6 @@ PARAMS: dict[str, Any] = {
         "max_effort": MAX_EFFORT}},
 }
 QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
-THROTTLE_S = 2.1
 TOL = 1e-12
 
 
@@ -80,39 +71,14 @@ def near_reference(stamp_ns: int, dq: list[float], dv: list[float]) -> tuple[lis
     return (qd + np.asarray(dq)).tolist(), (vd + np.asarray(dv)).tolist()
 
 
-def joint_state(stamp_ns: int, names: list[str], position: list[float],
-                velocity: list[float] | None = None) -> JointState:
-    msg = JointState()
-    msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(stamp_ns, 10**9)
-    msg.name = list(names)
-    msg.position = [float(x) for x in position]
-    msg.velocity = [float(x) for x in (velocity or [])]
-    return msg
-
-
-def stamp_of(msg: JointState) -> int:
-    return msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec
-
-
-class Rig:
+class Rig(NodeRig):
     """A controller process and the test's peer node (publisher, recorders, param client)."""
 
     def __init__(self, domain: int, workdir: Path, extra: list[str] = ()) -> None:
         params = workdir / "controller.yaml"
         params.write_text(yaml.safe_dump(PARAMS))
-        env = dict(os.environ, ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
-                   PYTHONUNBUFFERED="1", RCUTILS_LOGGING_BUFFERED_STREAM="0")
-        self.log_path = workdir / "ftc_controller.log"
-        self._log = open(self.log_path, "wb")
-        self.proc = subprocess.Popen(
-            [sys.executable, "-m", "ftc_control.nodes.ftc_controller", "--ros-args",
-             "--params-file", str(params), *extra], env=env, stdout=self._log,
-            stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL)
-        self.ctx = Context()
-        rclpy.init(context=self.ctx, domain_id=domain, args=[])
-        self.node = Node("controller_test_peer", context=self.ctx)
-        self.executor = SingleThreadedExecutor(context=self.ctx)
-        self.executor.add_node(self.node)
+        self.start_node(domain, workdir, "ftc_controller", ["--params-file", str(params), *extra])
+        self.start_peer(domain, "controller_test_peer")
         self.torques: list[tuple[float, JointState]] = []     # (receive time, message)
         self.commands: list[tuple[float, Float64MultiArray]] = []
         self.pub = self.node.create_publisher(JointState, "/joint_states", QOS)
@@ -124,7 +90,6 @@ class Rig:
                 Float64MultiArray, COMMAND_TOPIC,
                 lambda m: self.commands.append((time.monotonic(), m)), QOS)]
         self.params = AsyncParameterClient(self.node, "ftc_controller")
-        self.warned: dict[str, float] = defaultdict(lambda: -math.inf)
         ok = self.spin_until(lambda: self.proc.poll() is not None or (
             self.pub.get_subscription_count() > 0
             and all(s.get_publisher_count() > 0 for s in subs)), 30.0)
@@ -137,34 +102,6 @@ class Rig:
             self.spin_until(lambda: bool(self.torques), 0.2)
         self.spin_until(lambda: False, 0.3)        # the answers to the other tries
         assert len(self.torques) == len(self.commands)
-
-    def spin_until(self, cond: Callable[[], bool], timeout: float) -> bool:
-        deadline = time.monotonic() + timeout
-        while not cond():
-            if time.monotonic() > deadline:
-                return False
-            self.executor.spin_once(timeout_sec=0.01)
-        return True
-
-    def log(self, since: int = 0) -> str:
-        return self.log_path.read_bytes()[since:].decode(errors="replace")
-
-    def mark(self) -> int:
-        return self.log_path.stat().st_size
-
-    def wait_log(self, text: str, since: int, timeout: float = 5.0) -> str:
-        deadline = time.monotonic() + timeout
-        while text not in self.log(since):
-            assert time.monotonic() < deadline, f"{text!r} not in the log:\n{self.log(since)}"
-            time.sleep(0.02)
-        return next(line for line in self.log(since).splitlines() if text in line)
-
-    def fresh_warning(self, kind: str) -> None:
-        """Sleep until the node's throttle lets a warning of this kind through again."""
-        wait = self.warned[kind] + THROTTLE_S - time.monotonic()
-        if wait > 0:
-            time.sleep(wait)
-        self.warned[kind] = time.monotonic()
 
     def ask(self, msg: JointState, timeout: float = 5.0) -> tuple[JointState, Float64MultiArray]:
         """Send one measurement; the torque answering it and the command that came with it."""
@@ -185,36 +122,10 @@ class Rig:
         assert self.spin_until(future.done, 10.0), "parameter service did not answer"
         return future.result()
 
-    def settle(self) -> None:
-        self.spin_until(lambda: False, 0.1)
-
-    def close(self) -> int:
-        self.executor.shutdown(timeout_sec=0)
-        self.node.destroy_node()
-        rclpy.try_shutdown(context=self.ctx)
-        if self.proc.poll() is None:
-            self.proc.send_signal(signal.SIGINT)
-        try:
-            return self.proc.wait(timeout=5)
-        finally:
-            if self.proc.poll() is None:
-                self.proc.kill()
-            self._log.close()
-
-
 @pytest.fixture(scope="module")
 def rig(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Rig]:
-    domain, fd = conftest.claim_domain_id()
-    r = None
-    try:
-        r = Rig(domain, tmp_path_factory.mktemp("ftc_controller"))
+    with module_rig(Rig, tmp_path_factory, "ftc_controller") as r:
         yield r
-        assert r.close() == 0, r.log()
-        r = None
-    finally:
-        if r is not None:
-            r.close()
-        os.close(fd)
 
 
 @pytest.fixture(autouse=True)

@@ -11,7 +11,6 @@ from __future__ import annotations
 import os
 import signal
 import subprocess
-import sys
 import time
 from pathlib import Path
 from typing import Any, Iterator
@@ -21,17 +20,9 @@ import yaml
 
 import conftest
 from ftc_control.core.scenario import config_dir
+from ftc_testing.node_harness import node_command, node_env
 
 pytestmark = pytest.mark.slow
-
-MODULES = {n: f"ftc_control.nodes.{n}" for n in
-           ("plant_simulator", "velocity_observer", "ftc_controller")}
-
-
-def env_for(domain: int) -> dict[str, str]:
-    return dict(os.environ, ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
-                PYTHONUNBUFFERED="1", RCUTILS_LOGGING_BUFFERED_STREAM="0")
-
 
 def cpu_seconds(pid: int) -> float:
     """User + system CPU time of a process so far (s), from /proc/<pid>/stat."""
@@ -95,8 +86,8 @@ def refusals(tmp_path_factory: pytest.TempPathFactory) -> Iterator[list[tuple[in
             path = work / f"case{i}.yaml"
             path.write_text(yaml.safe_dump({node: {"ros__parameters": values}}))
             procs.append((time.monotonic(), subprocess.Popen(
-                [sys.executable, "-m", MODULES[node], "--ros-args", "--params-file", str(path)],
-                env=env_for(domain), stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                node_command(node, "--params-file", str(path)),
+                env=node_env(domain), stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
                 stdin=subprocess.DEVNULL, text=True)))
         results = []
         for t0, proc in procs:
@@ -154,9 +145,8 @@ def test_signal_ends_each_node_within_2_s_with_status_0(sig: int, ros_env: dict[
             logs[name] = tmp_path / f"{name}.log"
             with open(logs[name], "wb") as log:
                 procs[name] = subprocess.Popen(
-                    [sys.executable, "-m", MODULES[node], "--ros-args", "-r", f"__ns:=/{name}",
-                     *extra], env=env, stdout=log, stderr=subprocess.STDOUT,
-                    stdin=subprocess.DEVNULL)
+                    node_command(node, "-r", f"__ns:=/{name}", *extra), env=env, stdout=log,
+                    stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL)
         deadline = time.monotonic() + 30.0
         for name, (node, _, _) in SIGNAL_NODES.items():     # built: the start-up line is out
             while f"]: {node}: " not in logs[name].read_text(errors="replace"):

@@ -1,7 +1,8 @@
 """plant_simulator as a process: the torque input (by name, bad messages) and command_timeout.
 
 Lockstep (module process): the plant (holding its first sample until the test's peer has
-subscribed, ``wait_for_nodes``) publishes sample k and steps only when a torque stamped k arrives, so every torque message the test sends either moves the plant exactly one step or is
+subscribed, ``wait_for_nodes``) publishes sample k and steps only when a torque stamped k
+arrives, so every torque message the test sends either moves the plant exactly one step or is
 ignored. The test keeps its own :class:`ftc_control.core.simulate.Plant` beside it and checks
 each ground-truth sample against it: a bad torque that was used, or efforts matched by index
 instead of by name, would show as a wrong step.
@@ -12,30 +13,21 @@ torque and warn; /plant/ground_truth reports the torque actually applied.
 from __future__ import annotations
 
 import math
-import os
 import signal
-import subprocess
-import sys
-import time
-from collections import defaultdict
 from pathlib import Path
 from typing import Any, Callable, Iterator
 
 import numpy as np
 import pytest
-import rclpy
 import yaml
-from rclpy.context import Context
-from rclpy.executors import SingleThreadedExecutor
-from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
-import conftest
 from ftc_control.core.scenario import validate_node
 from ftc_control.core.simulate import Plant, PlantState
 from ftc_control.core.spec import flatten
+from ftc_testing.node_harness import THROTTLE_S, NodeRig, joint_state, module_rig, stamp_of
 
 pytestmark = pytest.mark.slow
 
@@ -43,7 +35,6 @@ JOINTS = ["joint1", "joint2"]
 PEER = "plant_test_peer"
 QOS = QoSProfile(depth=10000, reliability=ReliabilityPolicy.RELIABLE)
 NEWEST = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE)
-THROTTLE_S = 2.1
 TOL = 1e-12
 
 
@@ -60,33 +51,20 @@ def core_plant(doc: dict[str, Any]) -> Plant:
 
 
 def torque(stamp_ns: int, names: list[str], effort: list[float]) -> JointState:
-    msg = JointState()
-    msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(stamp_ns, 10**9)
-    msg.name = list(names)
-    msg.effort = [float(x) for x in effort]
-    return msg
+    return joint_state(stamp_ns, names, [], effort=effort)
 
 
-def stamp_of(msg: JointState) -> int:
-    return msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec
-
-
-class Rig:
+class Rig(NodeRig):
     """A plant process and the test's peer (torque publisher, state recorders)."""
+
+    spin_step = 0.005
+    spin_while_waiting = True       # the peer answers measurements (realtime) while it waits
 
     def __init__(self, domain: int, workdir: Path, doc: dict[str, Any],
                  on_measurement: Callable[[JointState], None] | None = None) -> None:
         path = workdir / "plant.yaml"
         path.write_text(yaml.safe_dump(doc))
-        env = dict(os.environ, ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
-                   PYTHONUNBUFFERED="1", RCUTILS_LOGGING_BUFFERED_STREAM="0")
-        self.log_path = workdir / "plant_simulator.log"
-        self._log = open(self.log_path, "wb")
-        self.ctx = Context()
-        rclpy.init(context=self.ctx, domain_id=domain, args=[])
-        self.node = Node(PEER, context=self.ctx)
-        self.executor = SingleThreadedExecutor(context=self.ctx)
-        self.executor.add_node(self.node)
+        self.start_peer(domain, PEER)
         self.truth: list[JointState] = []
         self.measured: list[JointState] = []
         self.pub = self.node.create_publisher(JointState, "/ftc_controller/torque", QOS)
@@ -95,51 +73,10 @@ class Rig:
         self.node.create_subscription(Clock, "/clock", lambda _: None, QOS)
         if on_measurement is not None:
             self.node.create_subscription(JointState, "/joint_states", on_measurement, NEWEST)
-        self.warned: dict[str, float] = defaultdict(lambda: -math.inf)
-        self.proc = subprocess.Popen(
-            [sys.executable, "-m", "ftc_control.nodes.plant_simulator", "--ros-args",
-             "--params-file", str(path)], env=env, stdout=self._log, stderr=subprocess.STDOUT,
-            stdin=subprocess.DEVNULL)
-
-    def spin_until(self, cond: Callable[[], bool], timeout: float) -> bool:
-        deadline = time.monotonic() + timeout
-        while not cond():
-            if time.monotonic() > deadline or self.proc.poll() is not None:
-                return cond()
-            self.executor.spin_once(timeout_sec=0.005)
-        return True
-
-    def log(self, since: int = 0) -> str:
-        return self.log_path.read_bytes()[since:].decode(errors="replace")
-
-    def mark(self) -> int:
-        return self.log_path.stat().st_size
-
-    def wait_log(self, text: str, since: int, timeout: float = 5.0) -> str:
-        ok = self.spin_until(lambda: text in self.log(since), timeout)
-        assert ok, f"{text!r} not in the log:\n{self.log(since)}"
-        return next(line for line in self.log(since).splitlines() if text in line)
-
-    def fresh_warning(self, kind: str) -> None:
-        """Wait until the node's throttle lets a warning of this kind through again."""
-        self.spin_until(lambda: time.monotonic() > self.warned[kind] + THROTTLE_S, THROTTLE_S)
-        self.warned[kind] = time.monotonic()
+        self.start_node(domain, workdir, "plant_simulator", ["--params-file", str(path)])
 
     def newest(self) -> int:
         return max(stamp_of(m) for m in self.truth)
-
-    def close(self) -> int:
-        self.executor.shutdown(timeout_sec=0)
-        self.node.destroy_node()
-        rclpy.try_shutdown(context=self.ctx)
-        if self.proc.poll() is None:
-            self.proc.send_signal(signal.SIGINT)
-        try:
-            return self.proc.wait(timeout=5)
-        finally:
-            if self.proc.poll() is None:
-                self.proc.kill()
-            self._log.close()
 
 
 def assert_all_finite(rig: Rig) -> None:
@@ -187,18 +124,10 @@ class Lockstep:
 
 @pytest.fixture(scope="module")
 def lockstep(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Lockstep]:
-    domain, fd = conftest.claim_domain_id()
-    rig = Rig(domain, tmp_path_factory.mktemp("plant_lockstep"), LOCKSTEP)
-    closed = False
-    try:
+    with module_rig(lambda domain, work: Rig(domain, work, LOCKSTEP), tmp_path_factory,
+                    "plant_lockstep") as rig:
         yield Lockstep(rig)
         assert_all_finite(rig)
-        closed = True
-        assert rig.close() == 0, rig.log()
-    finally:
-        if not closed:
-            rig.close()
-        os.close(fd)
 
 
 def test_torque_is_applied_by_joint_name(lockstep: Lockstep) -> None:

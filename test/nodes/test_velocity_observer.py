@@ -14,25 +14,16 @@ that was used when it should have been ignored, or joints matched by index inste
 from __future__ import annotations
 
 import math
-import os
-import signal
-import subprocess
-import sys
 import time
-from collections import defaultdict
 from pathlib import Path
 from typing import Callable, Iterator
 
 import numpy as np
 import pytest
-import rclpy
-from rclpy.context import Context
-from rclpy.executors import SingleThreadedExecutor
-from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 
-import conftest
+from ftc_testing.node_harness import NodeRig, joint_state, module_rig, stamp_of
 
 pytestmark = pytest.mark.slow
 
@@ -48,7 +39,6 @@ T0_NS = 1_000 * 10**9            # stream origin (stamps are never 0: 0 means "u
 PERIOD_NS = 10_000_000           # 100 Hz
 MAX_GAP = 0.2                    # s
 CONVERGE = 80                    # samples: the ramp is recovered exactly after ~50 (0.5 s)
-THROTTLE_S = 2.1                 # the nodes' warning throttle period (2 s) and some margin
 QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
 TOL = 1e-9
 
@@ -71,47 +61,21 @@ def ramp(stamp_ns: int, names: list[str]) -> list[float]:
     return [OFFSET[n] + SLOPE[n] * t if n in SLOPE else FINGER_POS for n in names]
 
 
-def joint_state(stamp_ns: int, names: list[str], position: list[float],
-                velocity: list[float] | None = None) -> JointState:
-    msg = JointState()
-    msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(stamp_ns, 10**9)
-    msg.name = list(names)
-    msg.position = [float(x) for x in position]
-    msg.velocity = [float(x) for x in (velocity or [])]
-    return msg
-
-
-def stamp_of(msg: JointState) -> int:
-    return msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec
-
-
-class Rig:
+class Rig(NodeRig):
     """The observer process, the test's peer node, and the stream's clock."""
 
     def __init__(self, domain: int, workdir: Path, params_text: str = PARAMS,
                  names: list[str] = ALL9) -> None:
         params = workdir / "observer.yaml"
         params.write_text(params_text)
-        env = dict(os.environ, ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
-                   PYTHONUNBUFFERED="1", RCUTILS_LOGGING_BUFFERED_STREAM="0")
-        self.log_path = workdir / "velocity_observer.log"
-        self._log = open(self.log_path, "wb")
-        self.proc = subprocess.Popen(
-            [sys.executable, "-m", "ftc_control.nodes.velocity_observer", "--ros-args",
-             "--params-file", str(params)], env=env, stdout=self._log, stderr=subprocess.STDOUT,
-            stdin=subprocess.DEVNULL)
-        self.ctx = Context()
-        rclpy.init(context=self.ctx, domain_id=domain, args=[])
-        self.node = Node("observer_test_peer", context=self.ctx)
-        self.executor = SingleThreadedExecutor(context=self.ctx)
-        self.executor.add_node(self.node)
+        self.start_node(domain, workdir, "velocity_observer", ["--params-file", str(params)])
+        self.start_peer(domain, "observer_test_peer")
         self.outputs: list[JointState] = []
         self.pub = self.node.create_publisher(JointState, "/joint_states", QOS)
         self.torque_pub = self.node.create_publisher(JointState, "/ftc_controller/torque", QOS)
         self.sub = self.node.create_subscription(
             JointState, "/velocity_observer/joint_states", self.outputs.append, QOS)
         self.k = 0                      # index of the next ramp sample
-        self.warned: dict[str, float] = defaultdict(lambda: -math.inf)
         ok = self.spin_until(lambda: self.proc.poll() is not None or (
             self.pub.get_subscription_count() > 0 and self.sub.get_publisher_count() > 0), 30.0)
         assert ok and self.proc.poll() is None, f"observer did not come up:\n{self.log()}"
@@ -124,34 +88,6 @@ class Rig:
             self.spin_until(lambda: len(self.outputs) > first, 0.2)
 
     # -- plumbing --------------------------------------------------------------------------
-    def spin_until(self, cond: Callable[[], bool], timeout: float) -> bool:
-        deadline = time.monotonic() + timeout
-        while not cond():
-            if time.monotonic() > deadline:
-                return False
-            self.executor.spin_once(timeout_sec=0.01)
-        return True
-
-    def log(self, since: int = 0) -> str:
-        return self.log_path.read_bytes()[since:].decode(errors="replace")
-
-    def mark(self) -> int:
-        return self.log_path.stat().st_size
-
-    def wait_log(self, text: str, since: int, timeout: float = 5.0) -> str:
-        deadline = time.monotonic() + timeout
-        while text not in self.log(since):
-            assert time.monotonic() < deadline, f"{text!r} not in the log:\n{self.log(since)}"
-            time.sleep(0.02)
-        return next(line for line in self.log(since).splitlines() if text in line)
-
-    def fresh_warning(self, template: str) -> None:
-        """Sleep until the node's throttle lets a warning of this kind through again."""
-        wait = self.warned[template] + THROTTLE_S - time.monotonic()
-        if wait > 0:
-            time.sleep(wait)
-        self.warned[template] = time.monotonic()
-
     def send(self, msg: JointState) -> None:
         self.pub.publish(msg)
 
@@ -162,10 +98,6 @@ class Rig:
         ok = self.spin_until(lambda: found() is not None, timeout)
         assert ok, f"no estimate for stamp {stamp_ns}:\n{self.log()[-3000:]}"
         return found()
-
-    def settle(self) -> None:
-        """Spin a little so that anything still in flight arrives."""
-        self.spin_until(lambda: False, 0.1)
 
     # -- the stream ------------------------------------------------------------------------
     def stamp(self, k: int | None = None) -> int:
@@ -188,33 +120,11 @@ class Rig:
         assert out is not None
         return out
 
-    def close(self) -> int:
-        self.executor.shutdown(timeout_sec=0)
-        self.node.destroy_node()
-        rclpy.try_shutdown(context=self.ctx)
-        if self.proc.poll() is None:
-            self.proc.send_signal(signal.SIGINT)
-        try:
-            return self.proc.wait(timeout=5)
-        finally:
-            if self.proc.poll() is None:
-                self.proc.kill()
-            self._log.close()
-
 
 @pytest.fixture(scope="module")
 def rig(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Rig]:
-    domain, fd = conftest.claim_domain_id()
-    r = None
-    try:
-        r = Rig(domain, tmp_path_factory.mktemp("velocity_observer"))
+    with module_rig(Rig, tmp_path_factory, "velocity_observer") as r:
         yield r
-        assert r.close() == 0, r.log()
-        r = None
-    finally:
-        if r is not None:
-            r.close()
-        os.close(fd)
 
 
 @pytest.fixture(autouse=True)
