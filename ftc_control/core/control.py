@@ -27,6 +27,7 @@ from numba import njit
 
 from ftc_control.core.functions import sat, sig
 from ftc_control.core.model import RobotModel, TwoLinkArm, two_link_inverse
+from ftc_control.core.spec import diagonal_gain
 from ftc_control.errors import FtcParameterError
 
 LAWS = ("ftc_state", "oftc", "fidc")
@@ -84,24 +85,6 @@ def fidc_accel(e: np.ndarray, edot: np.ndarray, ad: np.ndarray, kp: np.ndarray,
                kd: np.ndarray, alpha1: float, alpha2: float) -> np.ndarray:
     """Commanded acceleration of FIDC (50): ``q̈_d - Kp Sig(e)^α1 - Kd Sig(ė)^α2`` (rad/s²)."""
     return ad - kp * sig(e, alpha1) - kd * sig(edot, alpha2)
-
-
-def _gain(name: str, value: Sequence[float] | float, n: int, *, allow_zero: bool = False
-          ) -> np.ndarray:
-    arr = np.asarray(value, dtype=float)
-    if arr.ndim == 0:
-        arr = np.full(n, float(arr))
-    if arr.shape != (n,):
-        raise FtcParameterError(name, f"expected {n} values (one per joint), got {arr.size}: "
-                                      f"{np.asarray(value).tolist()!r}")
-    if not np.all(np.isfinite(arr)):
-        raise FtcParameterError(name, f"expected finite values, got {arr.tolist()!r}")
-    if allow_zero and np.any(arr < 0.0):
-        raise FtcParameterError(name, f"expected values >= 0, got {arr.tolist()!r}")
-    if not allow_zero and np.any(arr <= 0.0):
-        raise FtcParameterError(name, f"expected positive values (a positive definite "
-                                      f"diagonal gain), got {arr.tolist()!r}")
-    return arr
 
 
 def _exponent(name: str, value: float, low: float = 0.0, high: float = 1.0) -> float:
@@ -171,10 +154,10 @@ class ControllerConfig:
                                                  f"got {self.switching!r}")
         n = self.n_joints
         arrays = {
-            "k1": _gain("k1", self.k1, n), "k2": _gain("k2", self.k2, n),
-            "k3": _gain("k3", self.k3, n, allow_zero=True),
-            "kp": _gain("kp", self.kp, n), "kd": _gain("kd", self.kd, n),
-            "max_effort": _gain("max_effort", self.max_effort, n),
+            "k1": diagonal_gain("k1", self.k1, n), "k2": diagonal_gain("k2", self.k2, n),
+            "k3": diagonal_gain("k3", self.k3, n, allow_zero=True),
+            "kp": diagonal_gain("kp", self.kp, n), "kd": diagonal_gain("kd", self.kd, n),
+            "max_effort": diagonal_gain("max_effort", self.max_effort, n),
         }
         _exponent("alpha", self.alpha)
         _exponent("alpha1", self.alpha1)

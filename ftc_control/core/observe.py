@@ -25,6 +25,7 @@ import numpy as np
 from numba import njit
 
 from ftc_control.core.model import RobotModel, TwoLinkArm, two_link_forward
+from ftc_control.core.spec import diagonal_gain
 from ftc_control.errors import FtcInputError, FtcParameterError
 
 KINDS = ("finite_time", "sliding_mode")
@@ -147,18 +148,6 @@ class ObserverState(NamedTuple):
     u: np.ndarray
 
 
-def _gains(name: str, value: Sequence[float], n: int) -> np.ndarray:
-    arr = np.asarray(value, dtype=float)
-    if arr.ndim == 0:
-        arr = np.full(n, float(arr))
-    if arr.shape != (n,):
-        raise FtcParameterError(name, f"expected {n} values (one per joint), got {arr.size}: "
-                                      f"{np.asarray(value).tolist()!r}")
-    if not np.all(np.isfinite(arr)) or np.any(arr <= 0.0):
-        raise FtcParameterError(name, f"expected finite positive values, got {arr.tolist()!r}")
-    return arr
-
-
 @dataclass(frozen=True, eq=False)
 class ObserverConfig:
     """Gains of (27) or (43); validated on construction.
@@ -198,11 +187,11 @@ class ObserverConfig:
             raise FtcParameterError("observer_type",
                                     f"expected one of {', '.join(KINDS)}, got {self.kind!r}")
         n = self.n_joints
-        arrays = {"l1": _gains("l1", self.l1, n)}
+        arrays = {"l1": diagonal_gain("l1", self.l1, n)}
         if self.kind == "finite_time":
-            arrays["l2"] = _gains("l2", self.l2, n)
+            arrays["l2"] = diagonal_gain("l2", self.l2, n)
         else:
-            arrays["l2"] = _gains("l3", self.l3, n)
+            arrays["l2"] = diagonal_gain("l3", self.l3, n)
         for name in ("beta1", "beta2"):
             v = float(getattr(self, name))
             if not (np.isfinite(v) and 0.0 < v < 1.0):

@@ -12,6 +12,8 @@ import math
 from dataclasses import dataclass, field
 from typing import Any, Mapping, Sequence
 
+import numpy as np
+
 from ftc_control.errors import FtcParameterError
 
 #: Parameter kinds understood by the tables (ROS 2 parameter types).
@@ -196,3 +198,25 @@ def flatten(tree: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
         else:
             flat[name] = value
     return flat
+
+
+def diagonal_gain(name: str, value: Any, n: int, *, allow_zero: bool = False) -> np.ndarray:
+    """A diagonal gain (or per-joint limit) as a float64 array of ``n`` values.
+
+    A scalar is repeated for every joint. Raises FtcParameterError naming ``name`` for the
+    wrong length, non-finite values, or values <= 0 (< 0 with ``allow_zero``).
+    """
+    arr = np.asarray(value, dtype=float)
+    if arr.ndim == 0:
+        arr = np.full(n, float(arr))
+    if arr.shape != (n,):
+        raise FtcParameterError(name, f"expected {n} values (one per joint), got {arr.size}: "
+                                      f"{np.asarray(value).tolist()!r}")
+    if not np.all(np.isfinite(arr)):
+        raise FtcParameterError(name, f"expected finite values, got {arr.tolist()!r}")
+    if allow_zero and np.any(arr < 0.0):
+        raise FtcParameterError(name, f"expected values >= 0, got {arr.tolist()!r}")
+    if not allow_zero and np.any(arr <= 0.0):
+        raise FtcParameterError(name, f"expected positive values (a positive definite "
+                                      f"diagonal gain), got {arr.tolist()!r}")
+    return arr
