@@ -20,22 +20,7 @@ os.environ.setdefault("MPLBACKEND", "Agg")
 REPO = Path(__file__).resolve().parent
 sys.path.insert(0, str(REPO / "test"))  # test helpers: import ftc_testing.<module>
 SHARED_DATA = Path(os.environ.get("FTC_SHARED_DATA", REPO.parent / "shared" / "data"))
-_LOCK_DIR = Path(os.environ.get("FTC_DOMAIN_LOCK_DIR", "/tmp/ftc_control_domains"))
-_FIRST, _LAST = 20, 99  # domain ids handed out to tests
-
-
-def claim_domain_id() -> tuple[int, int]:
-    """Claim a free ROS domain id; returns (id, fd of the held lock)."""
-    _LOCK_DIR.mkdir(parents=True, exist_ok=True)
-    for did in range(_FIRST, _LAST + 1):
-        fd = os.open(_LOCK_DIR / f"{did}.lock", os.O_CREAT | os.O_RDWR, 0o666)
-        try:
-            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except OSError:
-            os.close(fd)
-            continue
-        return did, fd
-    raise RuntimeError(f"no free ROS domain id in {_FIRST}..{_LAST}")
+from ftc_testing.domains import claim_domain_id  # noqa: E402
 
 
 @pytest.fixture

@@ -45,10 +45,10 @@ from ftc_control.core import scenario as S
 from ftc_control.core import timebase as T
 from ftc_control.core.observe import (ObserverConfig, VelocityObserver,
                                       commanded_acceleration)
-from ftc_control.core.spec import ParamSpec, flatten
+from ftc_control.core.spec import flatten
 from ftc_control.errors import FtcInputError, FtcParameterError
 
-__all__ = ["MODEL_FREE_ROWS", "ObserverSettings", "Estimates", "settings_from_values",
+__all__ = ["ObserverSettings", "Estimates", "settings_from_values",
            "load_observer_settings", "observe", "plan_summary"]
 
 NODE = "velocity_observer"

@@ -404,10 +404,6 @@ def scenario_path(name: str) -> Path:
     return path
 
 
-def as_array(values: Any) -> np.ndarray:
-    """float64 array of a parameter value."""
-    return np.asarray(values, dtype=float)
-
 
 def apply_overrides(doc: dict[str, Any], overrides: list[str]) -> dict[str, Any]:
     """Apply ``[NODE:]NAME=VALUE`` overrides to a params-file document (in place, returned).

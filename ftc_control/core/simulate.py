@@ -144,10 +144,6 @@ class Plant:
                                   stamp_seconds(dt_ns), nsub, self.dist_amp, self.dist_omega)
         return PlantState(state.k + 1 if k is None else k, stamp_ns, q, v)
 
-    def disturbance(self, t: float) -> np.ndarray:
-        """τ_d(t) (N·m)."""
-        return self.dist_amp * np.sin(self.dist_omega * t)
-
 
 @dataclass
 class SimResult:

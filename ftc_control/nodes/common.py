@@ -155,8 +155,3 @@ def finite_or_zero(values: np.ndarray) -> tuple[np.ndarray, bool]:
     if np.all(np.isfinite(values)):
         return values, True
     return np.zeros_like(values), False
-
-
-def names_tuple(names: Sequence[str]) -> tuple[str, ...]:
-    """Names as a tuple (the selector caches by tuple)."""
-    return tuple(str(n) for n in names)

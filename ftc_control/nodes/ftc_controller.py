@@ -31,7 +31,7 @@ from ftc_control.core.control import Controller
 from ftc_control.core.scenario import build_node_objects
 from ftc_control.core.simulate import stamp_seconds
 from ftc_control.errors import FtcInputError
-from ftc_control.nodes.common import (PUBLISH, RELIABLE, Throttle, bind_parameters,
+from ftc_control.nodes.common import (PUBLISH, Throttle, bind_parameters,
                                       decode_positions, finite_or_zero, input_qos)
 from ftc_control.nodes.joint_state import (JointSelector, JointStateEncoder, decode_joint_state,
                                            encode_float64_multi_array)

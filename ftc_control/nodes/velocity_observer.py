@@ -37,7 +37,7 @@ from ftc_control.core import timebase as tb
 from ftc_control.core.observe import VelocityObserver, commanded_acceleration
 from ftc_control.core.scenario import build_node_objects
 from ftc_control.errors import FtcInputError
-from ftc_control.nodes.common import PUBLISH, RELIABLE, Throttle, bind_parameters, input_qos
+from ftc_control.nodes.common import PUBLISH, Throttle, bind_parameters, input_qos
 from ftc_control.nodes.joint_state import JointSelector, JointStateEncoder, decode_joint_state
 from ftc_control.nodes.runtime import run_node
 

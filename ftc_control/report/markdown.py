@@ -11,7 +11,6 @@ from pathlib import Path
 from typing import Any, Mapping, Sequence
 
 import numpy as np
-import yaml
 
 from ftc_control.core.scenario import ScenarioFile, apply_overrides, parse_scenario
 from ftc_control.core.simulate import simulate
@@ -268,9 +267,3 @@ def write_report(runs: Sequence[RunData], outdir: Path, *,
     rpath.write_text("\n".join(md))
     files.append(rpath)
     return files
-
-
-def scenario_doc(sc: ScenarioFile) -> str:
-    """The checked parameters of a scenario as a params-file YAML text."""
-    return yaml.safe_dump({node: {"ros__parameters": dict(v)} for node, v in sc.params.items()},
-                          sort_keys=False)

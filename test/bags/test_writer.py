@@ -17,19 +17,7 @@ from ftc_control.bags.writer import BagWriter
 from ftc_control.errors import FtcBagError, FtcParameterError
 
 
-def _load_bagdata():
-    """``bagdata.py`` beside this file (pytest runs with --import-mode=importlib)."""
-    import importlib.util
-
-    spec = importlib.util.spec_from_file_location("ftc_test_bagdata",
-                                                  Path(__file__).with_name("bagdata.py"))
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
-
-
-joint_state = _load_bagdata().joint_state
-joint_state_bytes = _load_bagdata().joint_state_bytes
+from ftc_testing.bagdata import joint_state, joint_state_bytes
 
 
 TOPICS = ("/joint_states", "/plant/ground_truth", "/ftc_controller/torque")

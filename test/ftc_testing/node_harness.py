@@ -26,7 +26,7 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
-import conftest
+from ftc_testing.domains import claim_domain_id
 
 THROTTLE_S = 2.1   # s: the nodes' warning throttle period (2 s) and some margin
 
@@ -173,7 +173,7 @@ def module_rig(make: Callable[[int, Path], R], tmp_path_factory: pytest.TempPath
     ``make(domain, workdir)`` builds the rig. It is closed when the block ends and must then
     exit with status 0; on an error in the block it is closed and the error passes on.
     """
-    domain, fd = conftest.claim_domain_id()
+    domain, fd = claim_domain_id()
     try:
         rig = make(domain, tmp_path_factory.mktemp(name))
         try:

@@ -1,7 +1,6 @@
 """The live graph: three node processes closing the loop (issue 3)."""
 from __future__ import annotations
 
-import time
 from pathlib import Path
 
 import numpy as np

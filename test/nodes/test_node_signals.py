@@ -18,7 +18,7 @@ from typing import Any, Iterator
 import pytest
 import yaml
 
-import conftest
+from ftc_testing.domains import claim_domain_id
 from ftc_control.core.scenario import config_dir
 from ftc_testing.node_harness import node_command, node_env
 
@@ -78,7 +78,7 @@ BAD_IDS = [f"{node}-{culprit}-{i}" for i, (node, _, culprit) in enumerate(BAD_PA
 @pytest.fixture(scope="module")
 def refusals(tmp_path_factory: pytest.TempPathFactory) -> Iterator[list[tuple[int, str, float]]]:
     """Start every case of BAD_PARAMS at once; (exit status, output, seconds) of each."""
-    domain, fd = conftest.claim_domain_id()
+    domain, fd = claim_domain_id()
     work = tmp_path_factory.mktemp("bad_params")
     procs = []
     try:
