@@ -260,6 +260,10 @@ def write_report(runs: Sequence[RunData], outdir: Path, *,
         for name, lat in latency.items():
             md.append(f"| {name} | {_fmt(lat.get('p50_ms'))} | {_fmt(lat.get('p99_ms'))} | "
                       f"{_fmt(100 * lat.get('late_share', float('nan')))} % |")
+        md += ["", "Latency from the plant's state stamp to the answering torque arriving at the "
+               "plant. A late period runs on the torque of an older sample: the tracking errors "
+               "above include that delay (compare a lockstep run of the same scenario, which has "
+               "none)."]
         md.append("")
     md += ["## Files", ""] + [f"- `{f.name}`" for f in files if f.suffix == ".png"] + \
           ["- `metrics.json`", "- `bag/` (open in Foxglove or PlotJuggler; `ftc bag info`)", ""]
