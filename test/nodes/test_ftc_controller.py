@@ -270,6 +270,14 @@ def _set(rig: Rig, *params: Parameter) -> Any:
     return result
 
 
+def _torque_near_reference(rig: Rig) -> tuple[int, Any, Any, Any]:
+    """Ask for the torque at a new stamp, close to the reference: (stamp, q, v, torque)."""
+    s = Stamps.take()
+    q, v = near_reference(s, [0.02, -0.01], [0.1, 0.1])
+    tau, _ = rig.ask(joint_state(s, JOINTS, q, v))
+    return s, q, v, tau
+
+
 def _k1(rig: Rig) -> list[float]:
     (value,) = rig.call(rig.params.get_parameters(["k1"])).values
     return list(value.double_array_value)
@@ -284,9 +292,7 @@ def test_live_gains_from_another_process(rig: Rig) -> None:
         result = _set(rig, Parameter("k1", value=[80.0, 70.0]))
         assert result.successful, result.reason
         assert _k1(rig) == [80.0, 70.0]
-        s = Stamps.take()
-        q, v = near_reference(s, [0.02, -0.01], [0.1, 0.1])
-        tau, _ = rig.ask(joint_state(s, JOINTS, q, v))
+        s, q, v, tau = _torque_near_reference(rig)
         np.testing.assert_allclose(tau.effort, expected_torque(s, q, v, k1=[80.0, 70.0]),
                                    rtol=0, atol=TOL)
         assert np.all(np.abs(np.asarray(tau.effort) - expected_torque(s, q, v)) > 1e-6)
@@ -296,9 +302,7 @@ def test_live_gains_from_another_process(rig: Rig) -> None:
         result = _set(rig, Parameter("alpha", value=1.0))             # (0, 1) is open
         assert not result.successful and "alpha" in result.reason, result.reason
         assert _k1(rig) == [80.0, 70.0]
-        s = Stamps.take()
-        q, v = near_reference(s, [0.02, -0.01], [0.1, 0.1])
-        tau, _ = rig.ask(joint_state(s, JOINTS, q, v))
+        s, q, v, tau = _torque_near_reference(rig)
         np.testing.assert_allclose(tau.effort, expected_torque(s, q, v, k1=[80.0, 70.0]),
                                    rtol=0, atol=TOL)
 
