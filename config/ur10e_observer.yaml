@@ -15,6 +15,7 @@ velocity_observer:
   ros__parameters:
     observer_type: model_free          # model_free: no dynamic model (F^ = 0)
     timing_mode: realtime              # a live robot: best-effort (sensor data) subscription
+    # cpu_dma_latency_us: 0           # idle CPUs poll while the node runs: lower latency, more power
     joints: [shoulder_pan_joint, shoulder_lift_joint, elbow_joint,
              wrist_1_joint, wrist_2_joint, wrist_3_joint]   # picked by name, in this order
     order: 1                           # 1: states p^1, p^2 (paper's (27)/(43)); 2: adds p^3

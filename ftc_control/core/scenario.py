@@ -65,6 +65,11 @@ SHARED = [
               "lockstep: the plant waits for each torque and publishes /clock; "
               "realtime: the plant runs on a wall-clock timer", choices=TIMING_MODES,
               read_only=True),
+    ParamSpec("cpu_dma_latency_us", "int", -1,
+              "while the node runs, hold a PM QoS request on /dev/cpu_dma_latency keeping idle "
+              "CPUs within this wake-up latency (µs); 0: idle CPUs poll, which cuts the "
+              "wake-up cost of every message (needs write access to the device); -1: leave "
+              "the system's setting", low=-1, high=2**31 - 1, read_only=True),
 ]
 
 PLANT = SHARED + _model_rows("model", PAPER_ACTUAL, "actual plant") + [

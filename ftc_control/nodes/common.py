@@ -4,8 +4,10 @@ Nothing here computes control: the nodes hand arrays to :mod:`ftc_control.core`.
 """
 from __future__ import annotations
 
+import math
 import re
 import time
+import weakref
 from dataclasses import replace
 from typing import Any, Callable, Mapping, Sequence
 
@@ -17,6 +19,7 @@ from rclpy.qos import (HistoryPolicy, QoSProfile, ReliabilityPolicy, DurabilityP
 from ftc_control.core.scenario import validate_node
 from ftc_control.core.spec import ParamSpec
 from ftc_control.errors import FtcInputError
+from ftc_control.nodes.cpu_latency import request_cpu_latency
 from ftc_control.nodes.joint_state import JointSelector, JointStateArrays, decode_joint_state
 from ftc_control.nodes.params import ParameterBinding, declare_table
 
@@ -101,7 +104,7 @@ def decode_positions(data: bytes, selector: JointSelector, *, need_velocity: boo
     q = selector.select(msg, "position")
     if q is None:
         raise FtcInputError(f"JointState has no positions (names {list(msg.names)})")
-    if not np.all(np.isfinite(q)):
+    if not all_finite(q):
         raise FtcInputError(f"JointState has non-finite positions {q.tolist()} for "
                             f"{list(selector.wanted)}")
     v = None
@@ -110,7 +113,7 @@ def decode_positions(data: bytes, selector: JointSelector, *, need_velocity: boo
         if v is None:
             raise FtcInputError("JointState has no velocities, but this controller uses the "
                                 "measured velocity (set publish_velocity: true on the plant)")
-        if not np.all(np.isfinite(v)):
+        if not all_finite(v):
             raise FtcInputError(f"JointState has non-finite velocities {v.tolist()}")
     return msg, np.array(q, dtype=float), None if v is None else np.array(v, dtype=float)
 
@@ -135,8 +138,16 @@ def bind_parameters(node: Node, name: str, build: Callable[[dict[str, Any]], Any
     if strangers:
         node.get_logger().warning(
             f"ignoring unknown parameters {', '.join(strangers)} (a typo in the params file?)")
-    return declare_table(node, _sized_table(TABLES[name], overrides), validator, apply,
-                         unknown="ignore")
+    binding = declare_table(node, _sized_table(TABLES[name], overrides), validator, apply,
+                            unknown="ignore")
+    request = request_cpu_latency(int(binding.values["cpu_dma_latency_us"]),
+                                  node.get_logger().warning)
+    if request is not None:
+        # released with the node object, and by the kernel when the process ends
+        weakref.finalize(node, request.close)
+        node.get_logger().info(f"holding a CPU wake-up latency request of "
+                               f"{request.microseconds} µs on {request.device}")
+    return binding
 
 
 def _sized_table(table: Sequence[ParamSpec], overrides: Mapping[str, Any]) -> list[ParamSpec]:
@@ -150,8 +161,17 @@ def _sized_table(table: Sequence[ParamSpec], overrides: Mapping[str, Any]) -> li
     return [replace(spec, default=spec.default_for(n or None)) for spec in table]
 
 
+def all_finite(values: np.ndarray) -> bool:
+    """Whether every entry of a short 1-D array is finite.
+
+    The same answer as ``np.all(np.isfinite(values))`` in a tenth of the time for a few joints
+    (numpy's per-call overhead is most of the cost at this size).
+    """
+    return all(map(math.isfinite, values.tolist()))
+
+
 def finite_or_zero(values: np.ndarray) -> tuple[np.ndarray, bool]:
     """``values`` if all finite, else zeros; and whether it was finite."""
-    if np.all(np.isfinite(values)):
+    if all_finite(values):
         return values, True
     return np.zeros_like(values), False

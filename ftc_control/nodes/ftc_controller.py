@@ -31,7 +31,7 @@ from ftc_control.core.control import Controller
 from ftc_control.core.scenario import build_node_objects
 from ftc_control.core.simulate import stamp_seconds
 from ftc_control.errors import FtcInputError
-from ftc_control.nodes.common import (PUBLISH, Throttle, bind_parameters,
+from ftc_control.nodes.common import (PUBLISH, Throttle, all_finite, bind_parameters,
                                       decode_positions, finite_or_zero, input_qos)
 from ftc_control.nodes.joint_state import (JointSelector, JointStateEncoder, decode_joint_state,
                                            encode_float64_multi_array)
@@ -106,7 +106,7 @@ class FtcControllerNode(Node):
         try:
             msg = decode_joint_state(data)
             v = self.selector.select(msg, "velocity")
-            if v is None or not np.all(np.isfinite(v)):
+            if v is None or not all_finite(v):
                 raise FtcInputError("estimate without finite velocities")
         except FtcInputError as exc:
             self.warn.warn("estimate", f"ignoring velocity estimate: {exc}")

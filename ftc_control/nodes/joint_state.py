@@ -394,6 +394,12 @@ def decode_joint_state(data: bytes | bytearray | memoryview) -> JointStateArrays
     """
     buf = data if type(data) is bytes else bytes(data)
     end = len(buf)
+    layouts = _LAYOUTS.get(end)
+    if layouts is not None and buf[:2] == b"\x00\x01":
+        for layout in layouts:
+            fast = layout.read(buf)
+            if fast is not None:
+                return fast
     if end < 20:  # header(4) sec(4) nanosec(4) frame length(4) NUL ... name count
         raise _bad(f"truncated: {end} bytes, a JointState needs at least 36")
     encaps, sec, nanosec, flen = _HEAD.unpack_from(buf, 0)
@@ -440,11 +446,61 @@ def decode_joint_state(data: bytes | bytearray | memoryview) -> JointStateArrays
         if len(_NAME_CACHE) >= _CACHE_LIMIT:
             _NAME_CACHE.clear()
         _NAME_CACHE[block] = names
-    position, pos = _read_f64_seq(buf, pos, end, "position")
-    velocity, pos = _read_f64_seq(buf, pos, end, "velocity")
-    effort, pos = _read_f64_seq(buf, pos, end, "effort")
+    names_end = pos
+    fields = []
+    for what in ("position", "velocity", "effort"):
+        count_at = pos + _pad(pos, 4)
+        values, pos = _read_f64_seq(buf, pos, end, what)
+        fields.append((count_at, values.shape[0], pos - 8 * values.shape[0]))
+    # the next message of this shape and length takes the fast path; one length can have
+    # several shapes (2 positions, or 2 efforts): keep a few per length
+    if len(_LAYOUTS) >= _CACHE_LIMIT:
+        _LAYOUTS.clear()
+    shapes = _LAYOUTS.setdefault(end, [])
+    if len(shapes) >= 4:
+        del shapes[0]
+    shapes.append(_Layout(buf[12:names_end], frame_id, names, fields))
+    position, velocity, effort = (
+        np.frombuffer(buf, dtype="<f8", count=c, offset=o) if c else _EMPTY_F64
+        for _, c, o in fields)
     return JointStateArrays(stamp_to_ns(sec, nanosec), frame_id, names,
                             position, velocity, effort)
+
+
+class _Layout:
+    """Where the fields of one message shape lie, to decode its successors quickly.
+
+    Publishers send the same frame id and names with arrays of the same lengths message after
+    message. A message of the same byte length whose bytes from the frame id up to the end of
+    the names are equal, and whose three array counts are equal, has its arrays at the same
+    offsets: only the stamp and the numbers need reading. Anything else falls through to the
+    full decoder.
+    """
+
+    __slots__ = ("head", "head_end", "frame_id", "names", "counts", "offsets")
+
+    def __init__(self, head: bytes, frame_id: str, names: tuple[str, ...],
+                 fields: list[tuple[int, int, int]]) -> None:
+        self.head = head
+        self.head_end = 12 + len(head)
+        self.frame_id = frame_id
+        self.names = names
+        self.counts = tuple((at, _U32.pack(c)) for at, c, _ in fields)
+        self.offsets = tuple((c, o) for _, c, o in fields)
+
+    def read(self, buf: bytes) -> JointStateArrays | None:
+        if buf[12:self.head_end] != self.head:
+            return None
+        for at, word in self.counts:
+            if buf[at:at + 4] != word:
+                return None
+        sec, nanosec = _STAMP.unpack_from(buf, 4)
+        (p, v, e) = (np.frombuffer(buf, dtype="<f8", count=c, offset=o) if c else _EMPTY_F64
+                     for c, o in self.offsets)
+        return JointStateArrays(sec * _NS_PER_S + nanosec, self.frame_id, self.names, p, v, e)
+
+
+_LAYOUTS: dict[int, list[_Layout]] = {}
 
 
 # --------------------------------------------------------------------------- selection

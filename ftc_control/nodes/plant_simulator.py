@@ -37,7 +37,8 @@ from std_msgs.msg import Float64MultiArray
 
 from ftc_control.core.simulate import Plant, PlantState, stamp_seconds
 from ftc_control.errors import FtcInputError
-from ftc_control.nodes.common import PUBLISH, RELIABLE, Throttle, bind_parameters, input_qos
+from ftc_control.nodes.common import (PUBLISH, RELIABLE, Throttle, all_finite, bind_parameters,
+                                      input_qos)
 from ftc_control.nodes.joint_state import (JointSelector, JointStateEncoder, decode_joint_state,
                                            encode_clock, encode_float64_multi_array)
 from ftc_control.nodes.runtime import run_node
@@ -168,7 +169,7 @@ class PlantSimulator(Node):
         except FtcInputError as exc:
             self.warn.warn("torque", f"ignoring torque message: {exc}")
             return None
-        if tau is None or not np.all(np.isfinite(tau)):
+        if tau is None or not all_finite(tau):
             self.warn.warn("torque", f"ignoring torque message without finite efforts for "
                                      f"{self.joints}: {None if tau is None else tau.tolist()}")
             return None

@@ -22,8 +22,10 @@ Two pieces:
     coroutine are run as rclpy ``Task`` objects, like rclpy does. It wakes
     on its own guard condition (:meth:`FastSpinner.wake`, used by
     ``spin_until_future_complete`` and by :func:`run_node` on a signal), on
-    rclpy's SIGINT guard condition, and on context shutdown. It never polls:
-    with nothing to do it sleeps in ``rcl_wait`` without a timeout.
+    rclpy's SIGINT guard condition, and on context shutdown. QoS event
+    handlers (rclpy makes some for every publisher and subscription) are
+    looked at ten times a second rather than on every wake; with nothing to
+    do, the loop sleeps in ``rcl_wait`` and wakes at that rate only.
 
     Callback groups are not consulted: everything runs in the spinning thread,
     one callback at a time (what a ``MutuallyExclusiveCallbackGroup`` would
@@ -43,17 +45,20 @@ Two pieces:
 """
 from __future__ import annotations
 
+import gc
 import inspect
 import os
 import signal
 import sys
 import threading
+import time
 from contextlib import ExitStack
 from typing import Any, Callable, Iterable, Optional, Sequence
 
 import rclpy
 from rclpy.context import Context
 from rclpy.exceptions import InvalidHandle
+from rclpy.event_handler import EventHandler
 from rclpy.executors import ExternalShutdownException, Executor, await_or_execute
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
@@ -85,6 +90,9 @@ class FastSpinner(Executor):
     >>> spinner.spin()   # until the context shuts down or spinner.shutdown()
     """
 
+    #: Seconds between two looks at the QoS event handlers (see :meth:`spin_once`).
+    EVENT_POLL_PERIOD = 0.1
+
     def __init__(self, node: Optional[Node] = None, *, context: Optional[Context] = None) -> None:
         if context is None and node is not None:
             context = node.context
@@ -105,6 +113,10 @@ class FastSpinner(Executor):
         self._guards: list[Any] = []
         self._guard_by_ptr: dict[int, Any] = {}
         self._waitables: list[Any] = []
+        self._waitables_always: list[Any] = []
+        self._events = False
+        self._next_event_poll = 0.0
+        self._woken_by = 0
         self._handles: tuple[list, list, list, list, list] = ([], [], [], [], [])
         if node is not None:
             self.add_node(node)
@@ -223,6 +235,9 @@ class FastSpinner(Executor):
         self._guards = guards
         self._guard_by_ptr = {g.handle.pointer: g for g in guards}
         self._waitables = waitables
+        self._waitables_always = [w for w in waitables if not isinstance(w, EventHandler)]
+        self._events = len(self._waitables_always) < len(waitables)
+        self._next_event_poll = 0.0
         self._handles = ([s.handle for s in subs], [g.handle for g in guards + own],
                          [t.handle for t in timers], [c.handle for c in clients],
                          [s.handle for s in services])
@@ -283,6 +298,11 @@ class FastSpinner(Executor):
     def spin_once(self, timeout_sec: Optional[float] = None) -> None:
         """Wait once (at most ``timeout_sec``; None blocks) and run every ready callback.
 
+        QoS event handlers (incompatible QoS, lost messages ...) are added to the wait set at
+        most every :attr:`EVENT_POLL_PERIOD` seconds: an event stays pending until it is
+        taken, so it is reported within that period, and the hot path saves two Python calls
+        per handler and wake.
+
         Raises
         ------
         ExternalShutdownException
@@ -309,7 +329,16 @@ class FastSpinner(Executor):
             ws.add_client(h)
         for h in services:
             ws.add_service(h)
-        for w in self._waitables:
+        waitables = self._waitables_always
+        if self._events:
+            now = time.monotonic()
+            left = self._next_event_poll - now
+            if left <= 0.0:
+                waitables = self._waitables
+                self._next_event_poll = now + self.EVENT_POLL_PERIOD
+            elif timeout_sec is None or timeout_sec < 0 or timeout_sec > left:
+                timeout_sec = left
+        for w in waitables:
             w.add_to_wait_set(ws)
         ws.wait(timeout_sec_to_nsec(timeout_sec))
         if self._is_shutdown:
@@ -359,7 +388,7 @@ class FastSpinner(Executor):
                 gc = self._guard_by_ptr.get(ptr)
                 if gc is not None and gc.callback is not None:
                     self._call(gc.callback)
-        for w in self._waitables:
+        for w in waitables:
             if w.is_ready(ws):
                 data = w.take_data()
                 for future in getattr(w, "_futures", ()):
@@ -368,9 +397,30 @@ class FastSpinner(Executor):
 
     def spin_once_until_future_complete(self, future: Future, timeout_sec: Any = None) -> None:
         """Like :meth:`spin_once`; ``future`` wakes the loop when it completes."""
-        future.add_done_callback(lambda _: self.wake())
+        if id(future) != self._woken_by:   # once per future, not once per turn
+            self._woken_by = id(future)
+            future.add_done_callback(lambda _: self.wake())
         timeout = getattr(timeout_sec, "timeout", timeout_sec)
         self.spin_once(timeout)
+
+    def spin_until_future_complete(self, future: Future, timeout_sec: Optional[float] = None
+                                   ) -> None:
+        """Run callbacks until ``future`` is done, the timeout passes or the spinner stops.
+
+        (rclpy's version goes through :meth:`spin_once_until_future_complete` every turn; this
+        one registers the wake-up once and keeps the turn lean.)
+        """
+        self._woken_by = id(future)
+        future.add_done_callback(lambda _: self.wake())
+        end = None if timeout_sec is None or timeout_sec < 0 else time.monotonic() + timeout_sec
+        while not future.done() and not self._is_shutdown and self._context.ok():
+            if end is None:
+                self.spin_once(None)
+            else:
+                left = end - time.monotonic()
+                if left <= 0.0:
+                    return
+                self.spin_once(left)
 
     def spin(self) -> None:
         """Run callbacks until the context shuts down or :meth:`shutdown` is called."""
@@ -495,6 +545,10 @@ def run_node(build: Callable[[Context], Node], args: Optional[Sequence[str]] = N
                 print("hint: every element of a list in a params file must have the same type; "
                       "in a list of numbers write 1.0, not 1", file=sys.stderr)
             return 2
+        # the objects of start-up (modules, numba, rclpy) never become garbage: move them out of
+        # the collector's reach, so that its full passes in the loop scan only what the loop made
+        gc.collect()
+        gc.freeze()
         executor = executor_factory(node)
         if executor.get_nodes() == []:
             executor.add_node(node)

@@ -37,7 +37,8 @@ from ftc_control.core import timebase as tb
 from ftc_control.core.observe import VelocityObserver, commanded_acceleration
 from ftc_control.core.scenario import build_node_objects
 from ftc_control.errors import FtcInputError
-from ftc_control.nodes.common import PUBLISH, Throttle, bind_parameters, input_qos
+from ftc_control.nodes.common import (PUBLISH, Throttle, all_finite, bind_parameters,
+                                      input_qos)
 from ftc_control.nodes.joint_state import JointSelector, JointStateEncoder, decode_joint_state
 from ftc_control.nodes.runtime import run_node
 
@@ -158,7 +159,7 @@ class VelocityObserverNode(Node):
             assert self.est.observer is not None
             self.obs_state = self.est.observer.step(self.obs_state, d.t, q)
         p1, p2 = self._estimate()
-        if not (np.all(np.isfinite(p1)) and np.all(np.isfinite(p2))):
+        if not (all_finite(p1) and all_finite(p2)):
             self.warn.warn("nan", "velocity_observer: estimate is not finite; estimator reset")
             self._reset(d.t, q)
             p1, p2 = self._estimate()
@@ -181,7 +182,7 @@ class VelocityObserverNode(Node):
         except FtcInputError as exc:
             self.warn.warn("torque", f"ignoring torque message: {exc}")
             return
-        if tau is None or not np.all(np.isfinite(tau)):
+        if tau is None or not all_finite(tau):
             self.warn.warn("torque", "ignoring torque message without finite efforts")
             return
         tau = np.array(tau, dtype=float)
@@ -201,7 +202,7 @@ class VelocityObserverNode(Node):
     def _set_input(self, stamp: int, tau: np.ndarray) -> None:
         st = self.obs_state
         u = commanded_acceleration(self.est.nominal, st.q, st.p2, tau)
-        if np.all(np.isfinite(u)):
+        if all_finite(u):
             self.obs_state = self.est.observer.with_input(st, u)
         else:
             self.warn.warn("u", "velocity_observer: the commanded acceleration is not finite; "

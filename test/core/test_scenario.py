@@ -65,6 +65,7 @@ BAD = [
     ("plant_simulator:initial_position=[0.2, 0.2, 0.2]", "initial_position"),
     ("plant_simulator:unknown_gain=3.0", "unknown_gain"),
     ("rate_hz=-5.0", "rate_hz"),
+    ("cpu_dma_latency_us=-2", "cpu_dma_latency_us"),
     ("joints=[a, a]", "joints"),
     ("joints=[a, b, c]", "model.viscous_friction"),
     ("scenario_typo=oftc1", "scenario_typo"),

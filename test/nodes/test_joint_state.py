@@ -338,3 +338,49 @@ def test_selector_duplicate_wanted_and_wrong_field_length() -> None:
     arrays = decode_joint_state(serialize_message(msg))
     with pytest.raises(FtcInputError, match="position has 1 values for 2 names"):
         JointSelector(["b"]).select(arrays, "position")
+
+
+def test_repeated_shapes_take_the_fast_path_and_decode_the_same(monkeypatch) -> None:
+    """Messages of one byte length but other names, counts or frame ids never share a layout.
+
+    The reference is rclpy's deserializer; the layout cache must be hit (counted) and never
+    answer for a message of another shape.
+    """
+    import ftc_control.nodes.joint_state as js
+    hits = []
+    read = js._Layout.read
+
+    def counting(self, buf):
+        got = read(self, buf)
+        if got is not None:
+            hits.append(1)
+        return got
+    monkeypatch.setattr(js._Layout, "read", counting)
+    js._LAYOUTS.clear()
+    two, none = np.array([1.5, -2.5]), np.zeros(0)
+    shapes = [  # all of one encoded length
+        ("", ["ab", "cd"], (two, none, none)),
+        ("", ["ab", "cd"], (none, none, two)),      # the same names, effort instead of position
+        ("", ["ab", "ce"], (two, none, none)),      # one name byte differs
+        ("x", ["a", "cd"], (two, none, none)),      # frame id and first name swap a byte
+    ]
+    rng = random.Random(7)
+    lengths = set()
+    for k in range(400):
+        frame, names, fields = shapes[rng.randrange(len(shapes))]
+        fields = tuple(f * (k + 1) for f in fields)
+        data = encode_joint_state(k * 1_000_000 + 3, frame, names, *fields)
+        lengths.add(len(data))
+        for blob in (data, serialize_message(_rclpy_message(k * 1_000_000 + 3, frame, names,
+                                                            fields))):
+            got = decode_joint_state(blob)
+            want = deserialize_message(blob, JointState)
+            assert got.stamp_ns == want.header.stamp.sec * 10**9 + want.header.stamp.nanosec
+            assert got.frame_id == want.header.frame_id
+            assert got.names == tuple(want.name)
+            for arr, ref in zip((got.position, got.velocity, got.effort),
+                                (want.position, want.velocity, want.effort)):
+                np.testing.assert_array_equal(arr, np.asarray(ref, dtype=float))
+                assert not arr.flags.writeable
+    assert len(lengths) == 1
+    assert len(hits) > 600   # nearly every message after the first of each shape

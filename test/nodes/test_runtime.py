@@ -11,6 +11,7 @@ import time
 
 import pytest
 import rclpy
+import rclpy.task
 from rclpy.context import Context
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -231,3 +232,65 @@ def test_table_error_at_startup_in_a_process() -> None:
     assert "error: parameter 'gain': expected a value in (0, inf), got -2.0" in err
     assert "ready" not in out
 
+
+
+def test_waiting_on_a_future_does_not_pile_up_wake_callbacks() -> None:
+    """spin_until_future_complete registers its wake-up once, not once per turn.
+
+    (rclpy's loop calls spin_once_until_future_complete, which adds a done-callback to the
+    future on every turn: a node spinning for an hour at 2 kHz would hold millions.)
+    """
+    ctx = _context(138)
+    node = Node("future_probe", context=ctx)
+    spinner = FastSpinner(node)
+    future = rclpy.task.Future()
+    ticks: list[int] = []
+
+    def tick() -> None:
+        ticks.append(1)
+        if len(ticks) == 500:
+            future.set_result("done")
+    try:
+        node.create_timer(0.0005, tick)
+        spinner.spin_until_future_complete(future, timeout_sec=20.0)
+        assert future.done() and future.result() == "done"
+        assert len(ticks) == 500
+        assert len(future._callbacks) <= 1
+        other = rclpy.task.Future()
+        for _ in range(200):
+            spinner.spin_once_until_future_complete(other, timeout_sec=0.001)
+        assert len(other._callbacks) == 1
+    finally:
+        spinner.shutdown()
+        node.destroy_node()
+        rclpy.try_shutdown(context=ctx)
+
+
+def test_qos_events_are_still_delivered() -> None:
+    """Event handlers are polled every EVENT_POLL_PERIOD, not dropped: an incompatible-QoS
+    event reaches its callback while the loop is busy with messages and while it idles."""
+    from rclpy.event_handler import SubscriptionEventCallbacks
+    from rclpy.qos import DurabilityPolicy
+    ctx = _context(139)
+    node = Node("event_probe", context=ctx)
+    spinner = FastSpinner(node)
+    events: list[object] = []
+    got: list[bytes] = []
+    try:
+        node.create_subscription(
+            JointState, "/event_topic", lambda m: None,
+            QoSProfile(depth=10, durability=DurabilityPolicy.TRANSIENT_LOCAL),
+            event_callbacks=SubscriptionEventCallbacks(incompatible_qos=events.append))
+        node.create_publisher(JointState, "/event_topic",
+                              QoSProfile(depth=10, durability=DurabilityPolicy.VOLATILE))
+        spinner.add_raw_subscription("/busy", JointState, got.append, QOS)
+        busy = node.create_publisher(JointState, "/busy", QOS)
+        data = encode_joint_state(1, "", ["a"], [1.0], [], [])
+        t0 = time.monotonic()
+        assert _spin_until(spinner, lambda: bool(events), 5.0, step=lambda: busy.publish(data))
+        assert time.monotonic() - t0 < 2.0
+        assert got, "the busy topic was served meanwhile"
+    finally:
+        spinner.shutdown()
+        node.destroy_node()
+        rclpy.try_shutdown(context=ctx)
