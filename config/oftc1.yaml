@@ -11,6 +11,7 @@
     rate_hz: 1000.0                     # control and sampling rate (Hz)
     timing_mode: lockstep               # lockstep | realtime
     cpu_dma_latency_us: 0               # keep idle CPUs awake while the nodes run (-1: leave them)
+    realtime_priority: 50               # realtime mode: SCHED_FIFO 50 for the nodes (0: normal)
     nominal_model:                      # the controller's and observer's model (M0, C0, F0)
       inertia: [0.0286, 0.01624, -0.00045, 0.004923]
       viscous_friction: [0.634384, 0.01196]

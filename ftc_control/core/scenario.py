@@ -70,6 +70,11 @@ SHARED = [
               "CPUs within this wake-up latency (µs); 0: idle CPUs poll, which cuts the "
               "wake-up cost of every message (needs write access to the device); -1: leave "
               "the system's setting", low=-1, high=2**31 - 1, read_only=True),
+    ParamSpec("realtime_priority", "int", 0,
+              "in realtime timing mode, run the node's threads under SCHED_FIFO at this "
+              "priority, so that other load cannot delay its answers (needs root, "
+              "CAP_SYS_NICE or an rtprio limit); 0: normal scheduling; ignored in lockstep",
+              low=0, high=99, read_only=True),
 ]
 
 PLANT = SHARED + _model_rows("model", PAPER_ACTUAL, "actual plant") + [
@@ -91,6 +96,10 @@ PLANT = SHARED + _model_rows("model", PAPER_ACTUAL, "actual plant") + [
     ParamSpec("command_timeout", "double", 0.05,
               "realtime mode: apply zero torque when the newest command is older than this (s)",
               low=0.0, low_open=True),
+    ParamSpec("wait_for_controller", "bool", True,
+              "realtime mode: re-send sample 0 every 0.2 s and start the clock only when a "
+              "torque answers it (lockstep always waits); false: run from the start, with zero "
+              "torque until commands come", read_only=True),
     ParamSpec("wait_for_nodes", "string_array", [],
               "hold the first sample until these nodes (e.g. bag_recorder) subscribe to "
               "/joint_states, /plant/ground_truth and /clock, and the torque topic has a "

@@ -19,7 +19,7 @@ from rclpy.qos import (HistoryPolicy, QoSProfile, ReliabilityPolicy, DurabilityP
 from ftc_control.core.scenario import validate_node
 from ftc_control.core.spec import ParamSpec
 from ftc_control.errors import FtcInputError
-from ftc_control.nodes.cpu_latency import request_cpu_latency
+from ftc_control.nodes.tuning import request_cpu_latency, set_realtime_priority
 from ftc_control.nodes.joint_state import JointSelector, JointStateArrays, decode_joint_state
 from ftc_control.nodes.params import ParameterBinding, declare_table
 
@@ -41,9 +41,31 @@ SENSOR = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=qos_profile_sensor_da
                     durability=DurabilityPolicy.VOLATILE)
 
 
+#: Lockstep inputs of the controller (measurement, estimate) and of the plant (torque): best
+#: effort. The loop has at most one message in flight per topic, so nothing is dropped in
+#: practice, and a lost one stalls the loop only until the plant's watchdog sends the sample
+#: again (RESEND_PERIOD in plant_simulator), which the other nodes answer as before. Best
+#: effort spares every step the reliable protocol's heartbeats and acknowledgements, which cost
+#: each process thread wake-ups (about 10 % of the loop rate on the 2-core machine of
+#: issue 3). The writers stay reliable, so a recorder still gets every message.
+LOOP = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10000,
+                  reliability=ReliabilityPolicy.BEST_EFFORT,
+                  durability=DurabilityPolicy.VOLATILE)
+
+
 def input_qos(timing_mode: str) -> QoSProfile:
-    """QoS for measurement subscriptions: reliable in lockstep, sensor-data otherwise."""
+    """QoS for the observer's subscriptions: reliable in lockstep, sensor-data otherwise.
+
+    The observer runs off the loop when the controller uses the measured velocity and must
+    still see every sample, in order (it has no way to ask for one again).
+    """
     return RELIABLE if timing_mode == "lockstep" else SENSOR
+
+
+def loop_input_qos(timing_mode: str) -> QoSProfile:
+    """QoS for the controller's and the plant's subscriptions: :data:`LOOP` in lockstep,
+    sensor-data otherwise."""
+    return LOOP if timing_mode == "lockstep" else SENSOR
 
 
 #: What varies between two warnings of one kind: numbers, and lists or remarks in brackets.
@@ -147,6 +169,10 @@ def bind_parameters(node: Node, name: str, build: Callable[[dict[str, Any]], Any
         weakref.finalize(node, request.close)
         node.get_logger().info(f"holding a CPU wake-up latency request of "
                                f"{request.microseconds} µs on {request.device}")
+    priority = int(binding.values["realtime_priority"])
+    if binding.values["timing_mode"] == "realtime" and priority > 0:
+        if set_realtime_priority(priority, node.get_logger().warning):
+            node.get_logger().info(f"threads under SCHED_FIFO, priority {priority}")
     return binding
 
 

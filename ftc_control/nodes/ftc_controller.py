@@ -32,7 +32,7 @@ from ftc_control.core.scenario import build_node_objects
 from ftc_control.core.simulate import stamp_seconds
 from ftc_control.errors import FtcInputError
 from ftc_control.nodes.common import (PUBLISH, Throttle, all_finite, bind_parameters,
-                                      decode_positions, finite_or_zero, input_qos)
+                                      decode_positions, finite_or_zero, loop_input_qos)
 from ftc_control.nodes.joint_state import (JointSelector, JointStateEncoder, decode_joint_state,
                                            encode_float64_multi_array)
 from ftc_control.nodes.runtime import run_node
@@ -48,6 +48,12 @@ class Law:
         self.controller = Controller(objs["controller"], objs["nominal"])
         self.reference = objs["reference"]
         self.measured = p["velocity_source"] == "measured"
+
+    def warm_up(self, n: int) -> None:
+        """Evaluate the reference and the law once for ``n`` joints, results discarded
+        (numba's first call loads or compiles the kernels; see the observer's warm_up)."""
+        qd, vd, ad = self.reference(0.0)
+        self.controller.compute(np.zeros(n), np.zeros(n), qd, vd, ad)
 
 
 class FtcControllerNode(Node):
@@ -67,7 +73,7 @@ class FtcControllerNode(Node):
         self.q_by_stamp: OrderedDict[int, tuple[np.ndarray, np.ndarray | None]] = OrderedDict()
         self.v_by_stamp: OrderedDict[int, np.ndarray] = OrderedDict()
         self.last_stamp: int | None = None
-        qos = input_qos(p["timing_mode"])
+        qos = loop_input_qos(p["timing_mode"])
         self.pub_tau = self.create_publisher(JointState, "~/torque", PUBLISH)
         self.pub_ref = self.create_publisher(JointState, "~/reference", PUBLISH)
         self.pub_cmd = (self.create_publisher(Float64MultiArray, p["command_topic"], 10)
@@ -77,6 +83,7 @@ class FtcControllerNode(Node):
         if not self.law.measured:
             self.create_subscription(JointState, "velocity_observer/joint_states",
                                      self._on_estimate, qos, raw=True)
+        self.law.warm_up(len(self.joints))
         self.get_logger().info(
             f"ftc_controller: law {p['law']}, velocity {p['velocity_source']}, joints "
             f"{self.joints}, {p['timing_mode']}")

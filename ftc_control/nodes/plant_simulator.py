@@ -11,10 +11,14 @@ lockstep
     The plant publishes sample ``k`` and integrates to ``k + 1`` only when the torque whose
     ``header.stamp`` equals sample ``k``'s stamp has arrived. Nothing waits on the wall clock,
     so the trajectory equals ``ftc sim`` for the same file. Until the first answer arrives,
-    sample 0 is re-sent every ``0.2 s`` (the other nodes may start later); the observer and
-    controller answer repeats idempotently.
+    sample 0 is re-sent every ``0.2 s`` (the other nodes may start later), and later any
+    sample that has waited ``0.2 s`` for its torque (the controller's and the plant's inputs
+    are best effort: see :mod:`ftc_control.nodes.common`); the observer and the controller
+    answer repeats idempotently.
 realtime
-    A wall-clock timer at ``rate_hz`` advances the plant one period per tick, applying the
+    Sample 0 is re-sent every ``0.2 s`` until a torque answers it (``wait_for_controller``;
+    discovery between processes can take a second or more); from that answer on, a
+    wall-clock timer at ``rate_hz`` advances the plant one period per tick, applying the
     newest torque (zero-order hold). A torque that answers sample ``k`` takes effect from the
     moment it arrived within the period ``[t_k, t_k+1)`` (the period is split there), so the
     measured loop latency acts on the plant as it would on hardware. A command older than
@@ -37,13 +41,15 @@ from std_msgs.msg import Float64MultiArray
 
 from ftc_control.core.simulate import Plant, PlantState, stamp_seconds
 from ftc_control.errors import FtcInputError
-from ftc_control.nodes.common import (PUBLISH, RELIABLE, Throttle, all_finite, bind_parameters,
-                                      input_qos)
+from ftc_control.nodes.common import (PUBLISH, Throttle, all_finite, bind_parameters,
+                                      loop_input_qos)
 from ftc_control.nodes.joint_state import (JointSelector, JointStateEncoder, decode_joint_state,
                                            encode_clock, encode_float64_multi_array)
 from ftc_control.nodes.runtime import run_node
 
 RESEND_PERIOD = 0.2
+#: Seconds the nodes to wait for must stay connected before the first sample goes out.
+SETTLE = 0.1
 
 
 class PlantSimulator(Node):
@@ -62,6 +68,8 @@ class PlantSimulator(Node):
         self.warn = Throttle(self)
         self.empty = np.empty(0)
         self.state: PlantState = self.plant.init()
+        # one step on a copy, discarded: numba loads the integrator now, not at the first torque
+        self.plant.step(self.state, np.zeros(len(self.joints)))
         self.tau = np.zeros(len(self.joints))
         self.tau_stamp: int | None = None        # stamp of the command being applied
         self.applied = self.tau                  # torque over the period that ended at state
@@ -74,9 +82,10 @@ class PlantSimulator(Node):
         self.pub_clock = self.create_publisher(Clock, "/clock", PUBLISH) if self.lockstep else None
         self.sub_tau = self.create_subscription(
             JointState, "ftc_controller/torque", self._on_torque,
-            RELIABLE if self.lockstep else input_qos("realtime"), raw=True)
+            loop_input_qos(self.p["timing_mode"]), raw=True)
         self.started = False
-        self.settled = False
+        self.seen_since: float | None = None
+        self.checked_at = -1.0
         self.latencies: list[float] = []
         self.torques_received = 0
         self.timeouts = 0
@@ -84,10 +93,15 @@ class PlantSimulator(Node):
         self.periods = 0
         self.pending: tuple[int, np.ndarray, float] | None = None   # realtime: newest answer
         self.published_wall: dict[int, float] = {}
-        if self.lockstep:
-            self.answered = False
-            self.resend = self.create_timer(RESEND_PERIOD, self._resend)
-        else:
+        self.last_js = b""
+        self.last_sent = 0.0
+        self.resends = 0
+        # lockstep always, realtime with wait_for_controller: sample 0 goes out every
+        # RESEND_PERIOD until a torque answers it (the other nodes may still be starting or
+        # discovering each other); only then does the loop, or the realtime clock, start
+        self.answered = not (self.lockstep or self.p["wait_for_controller"])
+        self.resend = self.create_timer(RESEND_PERIOD, self._resend)
+        if not self.lockstep:
             self.pub_lat = self.create_publisher(Float64MultiArray, "plant/loop_latency", 10)
             self.period_s = stamp_seconds(self.plant.period_ns)
             self.timer = self.create_timer(self.period_s, self._tick)
@@ -99,22 +113,32 @@ class PlantSimulator(Node):
             self._publish_state()
 
     def _ready(self) -> bool:
-        """Have the nodes of ``wait_for_nodes`` subscribed, and is a controller there?
+        """Have the nodes of ``wait_for_nodes`` subscribed (to every topic of the plant), and
+        is there a torque publisher?
 
-        Once they are, one more period of the check passes before the first sample goes out,
-        so that the new subscriptions are matched, not only announced.
+        The condition must hold for :data:`SETTLE` seconds (announced is not yet matched)
+        before the first sample goes out.
         """
-        wanted = list(self.p["wait_for_nodes"])
-        if self.started or not wanted:
+        if self.started:
             return True
+        wanted = list(self.p["wait_for_nodes"])
+        if not wanted:
+            return True
+        now = time.monotonic()
+        if now - self.checked_at < 0.02:   # the realtime timer asks every period
+            return False
+        self.checked_at = now
         topics = [self.pub_js.topic_name, self.pub_gt.topic_name]
         if self.pub_clock is not None:
             topics.append(self.pub_clock.topic_name)
         seen = all(set(wanted) <= {i.node_name for i in self.get_subscriptions_info_by_topic(t)}
                    for t in topics) and self.sub_tau.get_publisher_count() >= 1
-        if seen and self.settled:
+        if not seen:
+            self.seen_since = None
+        elif self.seen_since is None:
+            self.seen_since = now
+        elif now - self.seen_since >= SETTLE:
             self.started = True
-        self.settled = seen
         return self.started
 
     # --- parameters ---------------------------------------------------------------------
@@ -138,7 +162,9 @@ class PlantSimulator(Node):
         if len(self.published_wall) > 64:
             self.published_wall.pop(next(iter(self.published_wall)))
         # the measurement first: it starts the critical path of the loop
-        self.pub_js.publish(self.encoder.encode(s, q_meas, vel, eff))
+        self.last_js = self.encoder.encode(s, q_meas, vel, eff)
+        self.last_sent = time.monotonic()
+        self.pub_js.publish(self.last_js)
         if self.pub_clock is not None:
             self.pub_clock.publish(encode_clock(s))
         self.pub_gt.publish(self.encoder.encode(s, st.q, st.v, self.applied))
@@ -153,9 +179,10 @@ class PlantSimulator(Node):
                     wall = time.perf_counter() - t0
                     rate = (f", {(self.state.k - k0) / wall:.0f} steps/s, real-time factor "
                             f"{stamp_seconds(self.state.stamp_ns) / wall:.2f}")
+                resent = f", {self.resends} samples sent again" if self.resends else ""
                 self.get_logger().info(
                     f"plant_simulator: reached max_duration {self.p['max_duration']:g} s "
-                    f"({self.state.k} steps{rate}); shutting down")
+                    f"({self.state.k} steps{rate}{resent}); shutting down")
                 self.before_shutdown()
                 self.context.try_shutdown()
             return True
@@ -199,8 +226,18 @@ class PlantSimulator(Node):
             self.state = self.plant.step(self.state, tau)
             self._publish_state()
         else:
-            sent = self.published_wall.get(stamp)
             now = time.perf_counter()
+            if not self.answered:
+                if stamp != self.state.stamp_ns:
+                    return
+                # the first answer: the loop is connected both ways. The clock starts now,
+                # and period 0 runs under this command from its beginning.
+                self.answered = True
+                self.published_wall[stamp] = now
+                self.pending = (stamp, tau, now)
+                self.timer.reset()
+                return
+            sent = self.published_wall.get(stamp)
             if sent is not None:
                 self.latencies.append(now - sent)
                 if len(self.latencies) > 200_000:
@@ -211,8 +248,25 @@ class PlantSimulator(Node):
                 self.tau, self.tau_stamp = tau, stamp   # late answer: use it from now on
 
     def _resend(self) -> None:
+        """Lockstep watchdog: send the current sample again when no answer came in time.
+
+        Before the first answer the other nodes may still be starting: sample 0 goes out every
+        period. Afterwards the controller and the plant take their inputs best effort, so a
+        message of the loop can be lost (rarely: a full queue on an overloaded machine); the
+        measurement is then sent again, and the observer and the controller answer a repeat
+        the way they answered the original.
+        """
         if self.answered:
-            self.resend.cancel()
+            if (not self.lockstep or self.done
+                    or time.monotonic() - self.last_sent < RESEND_PERIOD):
+                return
+            self.resends += 1
+            self.warn.warn("resend", f"plant_simulator: no torque for the sample at t = "
+                                     f"{self.state.stamp_ns * 1e-9:.9g} s after "
+                                     f"{RESEND_PERIOD:g} s: sent it again (a message was lost, or "
+                                     "a node is slow)")
+            self.last_sent = time.monotonic()
+            self.pub_js.publish(self.last_js)
             return
         if self._ready():
             self._publish_state()
@@ -224,7 +278,9 @@ class PlantSimulator(Node):
     def _tick(self) -> None:
         if self.done or self._finish_if_done():
             return
-        if not self._ready():   # wait_for_subscribers: the clock starts once all are there
+        if not self.answered:   # wait_for_controller: the clock starts at the first answer
+            return
+        if not self._ready():   # wait_for_nodes: the clock starts once all are there
             return
         st = self.state
         nxt = self.plant.stamp_of(st.k + 1)

@@ -55,6 +55,22 @@ class Estimator:
         self.nominal = objs.get("nominal")
         self.timebase = tb.TimebaseConfig(float(p["max_gap"]))
 
+    def warm_up(self, n: int) -> None:
+        """Run each kernel once on made-up data for ``n`` joints and discard the results.
+
+        numba loads (or compiles) a kernel on its first call: about 0.4 s that would otherwise
+        hold up the first real sample, and in realtime mode cost the plant that long without
+        a torque command.
+        """
+        q = np.zeros(n)
+        state, _ = tb.advance(self.timebase, tb.initial(), 0.0, 0.0, q)
+        tb.advance(self.timebase, state, 1e-3, 0.0, q)
+        if self.diff is not None:
+            dif.step(self.diff, dif.initial_state(q, self.diff.order), 1e-3, q)
+        elif self.observer is not None:
+            st = self.observer.step(self.observer.init(0.0, q), 1e-3, q)
+            self.observer.with_input(st, commanded_acceleration(self.nominal, st.q, st.p2, q))
+
 
 class VelocityObserverNode(Node):
     """The observer node; the numerics are in :mod:`ftc_control.core`."""
@@ -84,6 +100,7 @@ class VelocityObserverNode(Node):
         if not self.est.model_free:
             self.create_subscription(JointState, "ftc_controller/torque", self._on_torque,
                                      input_qos(p["timing_mode"]), raw=True)
+        self.est.warm_up(len(self.joints))
         self.get_logger().info(
             f"velocity_observer: {p['observer_type']} for joints {self.joints}, "
             f"{p['timing_mode']}")

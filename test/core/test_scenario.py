@@ -66,6 +66,7 @@ BAD = [
     ("plant_simulator:unknown_gain=3.0", "unknown_gain"),
     ("rate_hz=-5.0", "rate_hz"),
     ("cpu_dma_latency_us=-2", "cpu_dma_latency_us"),
+    ("realtime_priority=100", "realtime_priority"),
     ("joints=[a, a]", "joints"),
     ("joints=[a, b, c]", "model.viscous_friction"),
     ("scenario_typo=oftc1", "scenario_typo"),

@@ -231,3 +231,40 @@ def test_realtime_command_timeout_applies_zero_torque(ros_domain: int, tmp_path:
         assert "loop latency p50" in rig.log()
     finally:
         rig.close()
+
+
+@pytest.mark.parametrize("wait", [True, False])
+def test_realtime_clock_starts_at_the_first_answer(ros_domain: int, tmp_path: Path,
+                                                   wait: bool) -> None:
+    """wait_for_controller: sample 0 is re-sent (unchanged) until a torque answers it; the
+    clock then runs, and period 0 runs under that answer. Without it the clock runs at once,
+    with zero torque."""
+    answer: dict[str, Any] = {"on": False}
+    rig: Rig
+
+    def on_measurement(msg: JointState) -> None:
+        if answer["on"]:
+            rig.pub.publish(torque(stamp_of(msg), JOINTS, [0.5, -0.25]))
+
+    doc = params(timing_mode="realtime", rate_hz=RATE_HZ, command_timeout=TIMEOUT,
+                 wait_for_controller=wait)
+    rig = Rig(ros_domain, tmp_path, doc, on_measurement)
+    try:
+        assert rig.spin_until(lambda: len(rig.truth) > 0, 30.0), rig.log()
+        rig.spin_until(lambda: False, 1.0)
+        stamps = {stamp_of(m) for m in rig.truth}
+        if wait:
+            assert stamps == {0} and len(rig.truth) >= 4, (sorted(stamps)[:5], len(rig.truth))
+            answer["on"] = True
+            assert rig.spin_until(lambda: len({stamp_of(m) for m in rig.truth}) > 50, 10.0)
+            first = sorted(rig.truth, key=stamp_of)
+            after0 = [m for m in first if stamp_of(m) > 0]
+            assert list(after0[0].effort) == [0.5, -0.25], after0[0]   # period 0: the answer
+        else:
+            assert len(stamps) > 150, len(stamps)    # 200 Hz
+            assert all(list(m.effort) == [0.0, 0.0] for m in rig.truth)
+        assert_all_finite(rig)
+        rig.proc.send_signal(signal.SIGINT)
+        assert rig.proc.wait(timeout=2.0) == 0
+    finally:
+        rig.close()
