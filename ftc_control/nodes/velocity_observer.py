@@ -119,12 +119,34 @@ class VelocityObserverNode(Node):
 
     def _on_joint_states(self, data: bytes) -> None:
         if self.lockstep and not self.est.model_free:
+            if self._answer_repeat(data):
+                return
             # lockstep: the torque answering the last sample carries U for the next interval;
             # a later sample can overtake it (different publishers), so samples wait in order
             self.queue.append(data)
             self._drain()
             return
         self._process(data)
+
+    def _answer_repeat(self, data: bytes) -> bool:
+        """Lockstep: a repeat of the newest processed sample is answered at once.
+
+        The plant sends a sample again when its torque did not come (a message of the loop
+        was lost); the repeat must not wait in the queue for that torque, which is what the
+        plant is waiting for.
+        """
+        if self.last_out is None or self.queue:
+            return False
+        try:
+            msg = decode_joint_state(data)
+            q = self.selector.select(msg, "position")
+        except FtcInputError:
+            return False   # _process reports it
+        if (msg.stamp_ns != self.last_stamp or q is None or self.last_q is None
+                or not np.array_equal(q, self.last_q)):
+            return False
+        self.pub.publish(self.last_out)
+        return True
 
     def _drain(self) -> None:
         """Process queued samples while the torque of the previous one is known."""

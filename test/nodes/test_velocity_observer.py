@@ -339,3 +339,44 @@ def test_model_based_observer_ignores_bad_torque_with_a_warning(ros_domain: int,
     finally:
         code = obs.close()
     assert code == 0, obs.log()
+
+
+def test_lockstep_repeat_is_answered_before_its_torque(ros_domain: int, tmp_path: Path) -> None:
+    """Lockstep, observer (27): the plant sends a sample again when its torque did not come.
+    The observer has processed that sample and waits for its torque before the next one; the
+    repeat must be answered at once with the same estimate, not queued behind that torque
+    (which would stall the loop for good), and must not disturb what follows."""
+    joints = ["joint1", "joint2"]
+    params = ("velocity_observer:\n  ros__parameters:\n    observer_type: finite_time\n"
+              "    timing_mode: lockstep\n")
+    obs = Rig(ros_domain, tmp_path, params, names=joints)
+    code = None
+
+    def torque_for(k: int) -> JointState:
+        return joint_state(obs.stamp(k), joints, [], effort=[0.3, -0.2])
+    try:
+        assert obs.spin_until(lambda: obs.torque_pub.get_subscription_count() > 0, 10.0)
+        # the rig sent samples until one was answered; the others wait for their torques
+        done = (max(stamp_of(m) for m in obs.outputs) - T0_NS) // PERIOD_NS
+        for j in range(done, obs.k - 1):
+            before = len(obs.outputs)
+            obs.torque_pub.publish(torque_for(j))
+            obs.answer(obs.stamp(j + 1), before)
+        obs.torque_pub.publish(torque_for(obs.k - 1))
+        first = obs.good(1, names=joints)    # sample k, processed; its torque not sent yet
+        k = obs.k - 1
+        mark = obs.mark()
+        before = len(obs.outputs)
+        obs.send(joint_state(obs.stamp(k), joints, ramp(obs.stamp(k), joints)))
+        repeat = obs.answer(obs.stamp(k), before, timeout=2.0)
+        assert list(repeat.position) == list(first.position)
+        assert list(repeat.velocity) == list(first.velocity)
+        obs.torque_pub.publish(torque_for(k))
+        nxt = obs.good(1, names=joints)      # sample k + 1 goes on as usual
+        assert stamp_of(nxt) == obs.stamp(k + 1)
+        assert np.all(np.isfinite(np.concatenate([nxt.position, nxt.velocity])))
+        log = obs.log(mark)
+        assert "reset" not in log and "duplicate" not in log, log
+    finally:
+        code = obs.close()
+    assert code == 0, obs.log()
