@@ -169,6 +169,25 @@ def test_torque_for_a_sample_not_published_yet_is_ignored(lockstep: Lockstep) ->
     lockstep.step(JOINTS, [0.1, -0.2], [0.1, -0.2])
 
 
+def test_unanswered_sample_is_sent_again(lockstep: Lockstep) -> None:
+    """The watchdog: a sample without an answer for RESEND_PERIOD goes out again on
+    /joint_states, unchanged (the controller takes it best effort, so a message can be lost);
+    nothing else is re-published, and answering it steps the plant as usual."""
+    from ftc_control.nodes.plant_simulator import RESEND_PERIOD
+    rig = lockstep.rig
+    lockstep.step(JOINTS, [0.1, 0.1], [0.1, 0.1])   # past sample 0 (re-sent whole until answered)
+    s = lockstep.state.stamp_ns
+    mark = rig.mark()
+    rig.spin_until(lambda: False, 4 * RESEND_PERIOD + 0.2)   # re-sends come 0.2-0.4 s apart
+    copies = [m for m in rig.measured if stamp_of(m) == s]
+    assert len(copies) >= 3, len(copies)                 # the original and >= 2 re-sends
+    assert all(list(m.position) == list(copies[0].position) for m in copies)
+    assert sum(stamp_of(m) == s for m in rig.truth) == 1  # ground truth once
+    line = rig.wait_log("sent it again", mark)
+    assert "WARN" in line and f"t = {s * 1e-9:.9g} s" in line, line
+    lockstep.step(JOINTS, [0.2, -0.1], [0.2, -0.1])
+
+
 # --------------------------------------------------------------------------- realtime
 
 RATE_HZ = 200.0
