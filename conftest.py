@@ -52,3 +52,15 @@ def shared_data() -> Path:
     if not SHARED_DATA.is_dir():
         pytest.skip(f"shared data not found at {SHARED_DATA} (set FTC_SHARED_DATA)")
     return SHARED_DATA
+
+
+@pytest.fixture(scope="session", autouse=True)
+def kill_leftover_nodes() -> Iterator[None]:
+    """At the end of the session no node process of a test rig may still run (a rig whose
+    constructor failed after starting its node is never closed): such processes are killed,
+    and the teardown fails naming them."""
+    yield
+    from ftc_testing.node_harness import kill_leftovers
+    left = kill_leftovers()
+    if left:
+        pytest.fail(f"node processes outlived their tests and were killed: PIDs {left}")

@@ -30,9 +30,11 @@ from ftc_control.nodes.params import ParameterBinding, declare_table
 RELIABLE = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10000,
                       reliability=ReliabilityPolicy.RELIABLE,
                       durability=DurabilityPolicy.VOLATILE)
-#: Publishers of the control topics: reliable, volatile; a deep writer history costs about
-#: 5x per publish (17 µs instead of 3.6 µs measured here) and buys nothing.
-PUBLISH = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
+#: Publishers of the control topics: reliable, volatile. The history is what a reliable
+#: subscriber that falls behind (a recorder during a disk stall) can still catch up on: 1000
+#: samples, about 0.4 s of a lockstep run at 2,300 steps/s. Publishing to a subscriber in
+#: another process cost the same with 100, 1000 or 10000 here (34-39 µs median).
+PUBLISH = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
                      reliability=ReliabilityPolicy.RELIABLE,
                      durability=DurabilityPolicy.VOLATILE)
 #: Best effort accepts reliable and best-effort publishers (joint_state_broadcaster, bags).

@@ -34,6 +34,7 @@ from typing import Any, Sequence
 
 import numpy as np
 from rclpy.context import Context
+from rclpy.duration import Duration
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
@@ -184,6 +185,11 @@ class PlantSimulator(Node):
                     f"plant_simulator: reached max_duration {self.p['max_duration']:g} s "
                     f"({self.state.k} steps{rate}{resent}); shutting down")
                 self.before_shutdown()
+                # the process ends next: let reliable subscribers (a recorder) take the last
+                # samples before it does
+                for pub in (self.pub_js, self.pub_gt, self.pub_clock):
+                    if pub is not None:
+                        pub.wait_for_all_acked(Duration(seconds=1.0))
                 self.context.try_shutdown()
             return True
         return False

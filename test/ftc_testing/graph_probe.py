@@ -8,12 +8,12 @@ from collections import defaultdict
 import numpy as np
 import rclpy
 from rclpy.context import Context
-from rclpy.executors import SingleThreadedExecutor
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
 from ftc_control.nodes.joint_state import decode_joint_state
+from ftc_control.nodes.runtime import FastSpinner
 
 QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10000,
                  reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
@@ -36,8 +36,9 @@ class Probe:
         if "/joint_states" not in topics:
             self.node.create_subscription(JointState, "/joint_states", lambda _data: None, QOS,
                                           raw=True)
-        self.executor = SingleThreadedExecutor(context=self.ctx)
-        self.executor.add_node(self.node)
+        # FastSpinner: rclpy's default executor falls behind a lockstep graph at 2,000+ steps/s
+        # on 5 topics, and the publishers keep only their last 100 samples for a slow reader
+        self.executor = FastSpinner(self.node)
         self.thread = threading.Thread(target=self._spin, daemon=True)
         self.thread.start()
 

@@ -30,6 +30,20 @@ from ftc_testing.domains import claim_domain_id
 
 THROTTLE_S = 2.1   # s: the nodes' warning throttle period (2 s) and some margin
 
+#: Every node process a rig started: a rig whose constructor fails after starting its node
+#: never gets closed, so the session ends them (conftest.py, ``kill_leftover_nodes``).
+STARTED: list[subprocess.Popen] = []
+
+
+def kill_leftovers() -> list[int]:
+    """Kill the rigs' node processes that are still running; their PIDs."""
+    left = [p for p in STARTED if p.poll() is None]
+    for p in left:
+        p.kill()
+        p.wait(timeout=5)
+    STARTED.clear()
+    return [p.pid for p in left]
+
 
 def node_env(domain: int) -> dict[str, str]:
     """Environment for a node process: this domain, LOCALHOST discovery, unbuffered output."""
@@ -101,6 +115,7 @@ class NodeRig:
         self.proc = subprocess.Popen(
             node_command(node, *ros_args), env=node_env(domain), stdout=self._log,
             stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL)
+        STARTED.append(self.proc)
 
     def spin_until(self, cond: Callable[[], bool], timeout: float) -> bool:
         """Spin the peer until ``cond()`` holds (True) or ``timeout`` s have passed."""
