@@ -263,8 +263,10 @@ class PlantSimulator(Node):
         the way they answered the original.
         """
         if self.answered:
-            if (not self.lockstep or self.done
-                    or time.monotonic() - self.last_sent < RESEND_PERIOD):
+            if not self.lockstep:
+                self.resend.cancel()   # realtime: the clock runs, nothing is re-sent
+                return
+            if self.done or time.monotonic() - self.last_sent < RESEND_PERIOD:
                 return
             self.resends += 1
             self.warn.warn("resend", f"plant_simulator: no torque for the sample at t = "
