@@ -29,6 +29,7 @@ import argparse
 import os
 import re
 import statistics
+import struct
 import sys
 import tempfile
 import time
@@ -43,6 +44,19 @@ RATE = re.compile(r"([0-9.]+) steps/s, real-time factor ([0-9.]+)")
 LATENCY = re.compile(r"loop latency p50 ([0-9.]+) ms, p99 ([0-9.]+) ms, late periods ([0-9.]+) %")
 SETUPS = {"file": [], "no-cpu-latency": ["-p", "cpu_dma_latency_us:=-1"],
           "no-priority": ["-p", "realtime_priority:=0"]}
+
+
+def machine_latency_target() -> int | None:
+    """The machine-wide PM QoS CPU latency target (µs) as the kernel reports it, or None.
+
+    Another process holding a request (a test run, another graph) makes the
+    ``no-cpu-latency`` set-up meaningless: its idle CPUs poll anyway.
+    """
+    try:
+        with open("/dev/cpu_dma_latency", "rb") as f:
+            return struct.unpack("=i", f.read(4))[0]
+    except OSError:
+        return None
 
 
 def run_once(scenario: str, mode: str, duration: float, logdir: Path, extra: list[str]) -> str:
@@ -85,6 +99,12 @@ def main() -> int:
                 for mode in args.modes:
                     if mode == "lockstep" and setup == "no-priority":
                         continue   # the priority applies in realtime mode only
+                    if setup == "no-cpu-latency":
+                        held = machine_latency_target()
+                        if held is not None and held < 1000:
+                            print(f"warning: another process holds a CPU latency request of "
+                                  f"{held} µs: the no-cpu-latency runs are not what they say",
+                                  file=sys.stderr)
                     log = run_once(args.scenario, mode, args.duration,
                                    Path(tmp) / f"{mode}-{setup}-{i}", SETUPS[setup])
                     if mode == "lockstep":
