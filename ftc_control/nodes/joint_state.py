@@ -371,6 +371,16 @@ def _read_f64_seq(buf: bytes, pos: int, end: int, what: str) -> tuple[NDArray[np
     return np.frombuffer(buf, dtype="<f8", count=count, offset=pos), pos + nbytes
 
 
+def peek_stamp(data: bytes | bytearray | memoryview) -> int | None:
+    """``header.stamp`` (ns) of a serialized message that starts with a std_msgs/Header
+    (JointState, Clock ...), without decoding the rest; None if too short or not plain
+    little-endian CDR."""
+    if len(data) < 12 or bytes(data[:2]) != b"\x00\x01":
+        return None
+    sec, nanosec = _STAMP.unpack_from(data, 4)
+    return sec * _NS_PER_S + nanosec
+
+
 def decode_joint_state(data: bytes | bytearray | memoryview) -> JointStateArrays:
     """Decode a serialized ``sensor_msgs/msg/JointState``.
 

@@ -39,7 +39,8 @@ from ftc_control.core.scenario import build_node_objects
 from ftc_control.errors import FtcInputError
 from ftc_control.nodes.common import (PUBLISH, Throttle, all_finite, bind_parameters,
                                       input_qos)
-from ftc_control.nodes.joint_state import JointSelector, JointStateEncoder, decode_joint_state
+from ftc_control.nodes.joint_state import (JointSelector, JointStateEncoder, decode_joint_state,
+                                           peek_stamp)
 from ftc_control.nodes.runtime import run_node
 
 
@@ -135,7 +136,7 @@ class VelocityObserverNode(Node):
         was lost); the repeat must not wait in the queue for that torque, which is what the
         plant is waiting for.
         """
-        if self.last_out is None or self.queue:
+        if self.last_out is None or self.queue or peek_stamp(data) != self.last_stamp:
             return False
         try:
             msg = decode_joint_state(data)

@@ -21,6 +21,7 @@ from ftc_control.nodes.joint_state import (
     encode_float64_multi_array,
     encode_joint_state,
     ns_to_stamp,
+    peek_stamp,
     stamp_to_ns,
 )
 
@@ -384,3 +385,11 @@ def test_repeated_shapes_take_the_fast_path_and_decode_the_same(monkeypatch) -> 
                 assert not arr.flags.writeable
     assert len(lengths) == 1
     assert len(hits) > 600   # nearly every message after the first of each shape
+
+
+def test_peek_stamp_reads_only_the_header() -> None:
+    data = encode_joint_state(-3 * 10**9 + 17, "frame", ["a"], [1.0], [], [])
+    assert peek_stamp(data) == decode_joint_state(data).stamp_ns == -3 * 10**9 + 17
+    assert peek_stamp(memoryview(data)) == -3 * 10**9 + 17
+    assert peek_stamp(data[:11]) is None
+    assert peek_stamp(b"\x00\x00" + data[2:]) is None          # big-endian CDR
