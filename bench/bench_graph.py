@@ -29,7 +29,6 @@ import argparse
 import os
 import re
 import statistics
-import struct
 import sys
 import tempfile
 import time
@@ -37,6 +36,7 @@ from pathlib import Path
 
 from ftc_control.cli.launch import Graph
 from ftc_control.core.scenario import scenario_path
+from ftc_control.nodes.tuning import machine_latency_target
 
 MODS = {n: f"ftc_control.nodes.{n}" for n in ("velocity_observer", "ftc_controller",
                                              "plant_simulator")}
@@ -44,19 +44,6 @@ RATE = re.compile(r"([0-9.]+) steps/s, real-time factor ([0-9.]+)")
 LATENCY = re.compile(r"loop latency p50 ([0-9.]+) ms, p99 ([0-9.]+) ms, late periods ([0-9.]+) %")
 SETUPS = {"file": [], "no-cpu-latency": ["-p", "cpu_dma_latency_us:=-1"],
           "no-priority": ["-p", "realtime_priority:=0"]}
-
-
-def machine_latency_target() -> int | None:
-    """The machine-wide PM QoS CPU latency target (µs) as the kernel reports it, or None.
-
-    Another process holding a request (a test run, another graph) makes the
-    ``no-cpu-latency`` set-up meaningless: its idle CPUs poll anyway.
-    """
-    try:
-        with open("/dev/cpu_dma_latency", "rb") as f:
-            return struct.unpack("=i", f.read(4))[0]
-    except OSError:
-        return None
 
 
 def run_once(scenario: str, mode: str, duration: float, logdir: Path, extra: list[str]) -> str:
@@ -100,6 +87,7 @@ def main() -> int:
                     if mode == "lockstep" and setup == "no-priority":
                         continue   # the priority applies in realtime mode only
                     if setup == "no-cpu-latency":
+                        # another holder (a test run, another graph) keeps CPUs polling
                         held = machine_latency_target()
                         if held is not None and held < 1000:
                             print(f"warning: another process holds a CPU latency request of "

@@ -45,7 +45,6 @@ from ftc_control.core import scenario as S
 from ftc_control.core import timebase as T
 from ftc_control.core.observe import (ObserverConfig, VelocityObserver,
                                       commanded_acceleration)
-from ftc_control.core.spec import flatten
 from ftc_control.errors import FtcInputError, FtcParameterError
 
 __all__ = ["ObserverSettings", "Estimates", "settings_from_values",
@@ -119,18 +118,6 @@ def settings_from_values(values: Mapping[str, Any]) -> ObserverSettings:
                             params=checked)
 
 
-def _section(doc: Mapping[str, Any], key: str, path: Path) -> dict[str, Any]:
-    section = doc.get(key) or {}
-    if not isinstance(section, Mapping) or set(section) - {"ros__parameters"}:
-        raise FtcParameterError(key, f"{path}: expected '{key}: {{ros__parameters: {{...}}}}'")
-    params = section.get("ros__parameters") or {}
-    if not isinstance(params, Mapping):
-        raise FtcParameterError(key, f"{path}: ros__parameters must be a mapping")
-    flat = flatten(params)
-    flat.pop("use_sim_time", None)
-    return flat
-
-
 def load_observer_settings(path: str | Path) -> ObserverSettings:
     """Read the ``velocity_observer`` parameters of a ROS 2 params file.
 
@@ -160,8 +147,8 @@ def load_observer_settings(path: str | Path) -> ObserverSettings:
     if NODE not in doc:
         raise FtcParameterError("params", f"{p}: no '{NODE}:' section (sections: "
                                           f"{sorted(map(str, doc))})")
-    values = {k: v for k, v in _section(doc, "/**", p).items() if k in _TABLE_BY_NAME}
-    values.update(_section(doc, NODE, p))
+    values = {k: v for k, v in S.node_section(doc, "/**", p).items() if k in _TABLE_BY_NAME}
+    values.update(S.node_section(doc, NODE, p))
     return settings_from_values(values)
 
 

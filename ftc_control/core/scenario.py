@@ -321,14 +321,25 @@ class ScenarioFile:
         return str(self.params["ftc_controller"]["scenario"])
 
 
-def _node_section(doc: Mapping[str, Any], key: str, path: Any) -> dict[str, Any]:
+def node_section(doc: Mapping[str, Any], key: str, path: Any) -> dict[str, Any]:
+    """The flat ``{dotted_name: value}`` parameters of one section of a params file.
+
+    ``use_sim_time`` (rclpy's own parameter) is left out; a missing section is empty.
+
+    Raises
+    ------
+    FtcParameterError
+        If the section is not ``key: {ros__parameters: {...}}``.
+    """
     section = doc.get(key, {}) or {}
     if not isinstance(section, Mapping) or set(section) - {"ros__parameters"}:
         raise FtcParameterError(key, f"{path}: expected '{key}: {{ros__parameters: {{...}}}}'")
     params = section.get("ros__parameters", {}) or {}
     if not isinstance(params, Mapping):
         raise FtcParameterError(key, f"{path}: ros__parameters must be a mapping")
-    return flatten(params)
+    flat = flatten(params)
+    flat.pop("use_sim_time", None)
+    return flat
 
 
 def parse_scenario(doc: Mapping[str, Any], path: Path | str | None = None) -> ScenarioFile:
@@ -350,8 +361,7 @@ def parse_scenario(doc: Mapping[str, Any], path: Path | str | None = None) -> Sc
     if unknown:
         raise FtcParameterError(sorted(unknown)[0], f"{path}: unknown node (expected "
                                                     f"{', '.join(('/**',) + NODES)})")
-    shared = _node_section(doc, "/**", path)
-    shared.pop("use_sim_time", None)
+    shared = node_section(doc, "/**", path)
     known_anywhere = {s.name for t in TABLES.values() for s in t}
     for name in shared:
         if name not in known_anywhere:
@@ -360,9 +370,7 @@ def parse_scenario(doc: Mapping[str, Any], path: Path | str | None = None) -> Sc
     for node in NODES:
         names = {s.name for s in TABLES[node]}
         values = {k: v for k, v in shared.items() if k in names}
-        own = _node_section(doc, node, path)
-        own.pop("use_sim_time", None)
-        values.update(own)
+        values.update(node_section(doc, node, path))
         out[node] = validate_node(node, values)
     joints = {node: tuple(p["joints"]) for node, p in out.items()}
     if len(set(joints.values())) != 1:

@@ -164,18 +164,27 @@ def bind_parameters(node: Node, name: str, build: Callable[[dict[str, Any]], Any
             f"ignoring unknown parameters {', '.join(strangers)} (a typo in the params file?)")
     binding = declare_table(node, _sized_table(TABLES[name], overrides), validator, apply,
                             unknown="ignore")
-    request = request_cpu_latency(int(binding.values["cpu_dma_latency_us"]),
-                                  node.get_logger().warning)
+    apply_os_settings(node, binding.values)
+    return binding
+
+
+def apply_os_settings(node: Node, values: Mapping[str, Any]) -> None:
+    """The shared parameters that tune the process, not the node: ``cpu_dma_latency_us``
+    and, in realtime mode, ``realtime_priority`` (see :mod:`ftc_control.nodes.tuning`).
+
+    Both are read-only, so this runs once, when the node's table is declared.
+    """
+    log = node.get_logger()
+    request = request_cpu_latency(int(values["cpu_dma_latency_us"]), log.warning)
     if request is not None:
         # released with the node object, and by the kernel when the process ends
         weakref.finalize(node, request.close)
-        node.get_logger().info(f"holding a CPU wake-up latency request of "
-                               f"{request.microseconds} µs on {request.device}")
-    priority = int(binding.values["realtime_priority"])
-    if binding.values["timing_mode"] == "realtime" and priority > 0:
-        if set_realtime_priority(priority, node.get_logger().warning):
-            node.get_logger().info(f"threads under SCHED_FIFO, priority {priority}")
-    return binding
+        log.info(f"holding a CPU wake-up latency request of {request.microseconds} µs on "
+                 f"{request.device}")
+    priority = int(values["realtime_priority"])
+    if values["timing_mode"] == "realtime" and priority > 0:
+        if set_realtime_priority(priority, log.warning):
+            log.info(f"threads under SCHED_FIFO, priority {priority}")
 
 
 def _sized_table(table: Sequence[ParamSpec], overrides: Mapping[str, Any]) -> list[ParamSpec]:

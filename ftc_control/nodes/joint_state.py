@@ -377,8 +377,7 @@ def peek_stamp(data: bytes | bytearray | memoryview) -> int | None:
     little-endian CDR."""
     if len(data) < 12 or bytes(data[:2]) != b"\x00\x01":
         return None
-    sec, nanosec = _STAMP.unpack_from(data, 4)
-    return sec * _NS_PER_S + nanosec
+    return stamp_to_ns(*_STAMP.unpack_from(data, 4))
 
 
 def decode_joint_state(data: bytes | bytearray | memoryview) -> JointStateArrays:
@@ -458,10 +457,12 @@ def decode_joint_state(data: bytes | bytearray | memoryview) -> JointStateArrays
         _NAME_CACHE[block] = names
     names_end = pos
     fields = []
+    arrays = []
     for what in ("position", "velocity", "effort"):
         count_at = pos + _pad(pos, 4)
         values, pos = _read_f64_seq(buf, pos, end, what)
         fields.append((count_at, values.shape[0], pos - 8 * values.shape[0]))
+        arrays.append(values)
     # the next message of this shape and length takes the fast path; one length can have
     # several shapes (2 positions, or 2 efforts): keep a few per length
     if len(_LAYOUTS) >= _CACHE_LIMIT:
@@ -470,11 +471,7 @@ def decode_joint_state(data: bytes | bytearray | memoryview) -> JointStateArrays
     if len(shapes) >= 4:
         del shapes[0]
     shapes.append(_Layout(buf[12:names_end], frame_id, names, fields))
-    position, velocity, effort = (
-        np.frombuffer(buf, dtype="<f8", count=c, offset=o) if c else _EMPTY_F64
-        for _, c, o in fields)
-    return JointStateArrays(stamp_to_ns(sec, nanosec), frame_id, names,
-                            position, velocity, effort)
+    return JointStateArrays(stamp_to_ns(sec, nanosec), frame_id, names, *arrays)
 
 
 class _Layout:
@@ -507,7 +504,7 @@ class _Layout:
         sec, nanosec = _STAMP.unpack_from(buf, 4)
         (p, v, e) = (np.frombuffer(buf, dtype="<f8", count=c, offset=o) if c else _EMPTY_F64
                      for c, o in self.offsets)
-        return JointStateArrays(sec * _NS_PER_S + nanosec, self.frame_id, self.names, p, v, e)
+        return JointStateArrays(stamp_to_ns(sec, nanosec), self.frame_id, self.names, p, v, e)
 
 
 _LAYOUTS: dict[int, list[_Layout]] = {}

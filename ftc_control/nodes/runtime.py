@@ -116,7 +116,7 @@ class FastSpinner(Executor):
         self._waitables_always: list[Any] = []
         self._events = False
         self._next_event_poll = 0.0
-        self._woken_by = 0
+        self._woken_by: Optional[Future] = None
         self._handles: tuple[list, list, list, list, list] = ([], [], [], [], [])
         if node is not None:
             self.add_node(node)
@@ -395,11 +395,15 @@ class FastSpinner(Executor):
                     future._set_executor(self)
                 self._start_task(w.execute(data))
 
+    def _wake_on(self, future: Future) -> None:
+        """Have ``future`` wake the loop when it completes: once per future, not per turn."""
+        if future is not self._woken_by:   # held, so that its id cannot be reused
+            self._woken_by = future
+            future.add_done_callback(lambda _: self.wake())
+
     def spin_once_until_future_complete(self, future: Future, timeout_sec: Any = None) -> None:
         """Like :meth:`spin_once`; ``future`` wakes the loop when it completes."""
-        if id(future) != self._woken_by:   # once per future, not once per turn
-            self._woken_by = id(future)
-            future.add_done_callback(lambda _: self.wake())
+        self._wake_on(future)
         timeout = getattr(timeout_sec, "timeout", timeout_sec)
         self.spin_once(timeout)
 
@@ -410,8 +414,7 @@ class FastSpinner(Executor):
         (rclpy's version goes through :meth:`spin_once_until_future_complete` every turn; this
         one registers the wake-up once and keeps the turn lean.)
         """
-        self._woken_by = id(future)
-        future.add_done_callback(lambda _: self.wake())
+        self._wake_on(future)
         end = None if timeout_sec is None or timeout_sec < 0 else time.monotonic() + timeout_sec
         while not future.done() and not self._is_shutdown and self._context.ok():
             if end is None:

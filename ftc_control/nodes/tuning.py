@@ -28,7 +28,8 @@ import os
 import struct
 from typing import Callable, Optional
 
-__all__ = ["CpuLatencyRequest", "DEVICE", "request_cpu_latency", "set_realtime_priority"]
+__all__ = ["CpuLatencyRequest", "DEVICE", "machine_latency_target", "request_cpu_latency",
+           "set_realtime_priority"]
 
 DEVICE = "/dev/cpu_dma_latency"
 
@@ -79,6 +80,18 @@ class CpuLatencyRequest:
 
     def __exit__(self, *exc: object) -> None:
         self.close()
+
+
+def machine_latency_target(device: str = DEVICE) -> Optional[int]:
+    """The machine-wide CPU latency target (µs) the kernel enforces now, or None if unreadable.
+
+    It is the lowest request any process holds (2,000,000,000 when none does).
+    """
+    try:
+        with open(device, "rb") as f:
+            return struct.unpack("=i", f.read(4))[0]
+    except OSError:
+        return None
 
 
 def request_cpu_latency(microseconds: int, warn: Callable[[str], None],

@@ -9,7 +9,8 @@ import numpy as np
 import pytest
 
 from ftc_control.nodes.common import all_finite
-from ftc_control.nodes.tuning import DEVICE, CpuLatencyRequest, request_cpu_latency
+from ftc_control.nodes.tuning import (DEVICE, CpuLatencyRequest, machine_latency_target,
+                                      request_cpu_latency)
 
 
 def test_request_writes_a_32_bit_integer_and_closes(tmp_path) -> None:
@@ -18,6 +19,7 @@ def test_request_writes_a_32_bit_integer_and_closes(tmp_path) -> None:
     with CpuLatencyRequest(0, str(dev)) as req:
         assert req.held
         assert dev.read_bytes() == struct.pack("=i", 0)
+        assert machine_latency_target(str(dev)) == 0
     assert not req.held
     req.close()  # idempotent
     dev.write_bytes(b"")
@@ -46,11 +48,8 @@ def test_failure_warns_naming_the_parameter_and_device(tmp_path) -> None:
 def test_the_kernel_honours_the_request_while_it_is_held() -> None:
     """Reading the device gives the machine-wide target: at most ours while we hold it
     (other processes, e.g. nodes of parallel tests, may hold lower ones)."""
-    def target() -> int:
-        with open(DEVICE, "rb") as f:
-            return struct.unpack("=i", f.read(4))[0]
     with CpuLatencyRequest(3):
-        assert target() <= 3
+        assert machine_latency_target() <= 3
 
 
 @pytest.mark.parametrize("values", [[0.0, 1.0], [np.nan, 1.0], [1.0, np.inf], [-np.inf],
