@@ -100,4 +100,8 @@ class Probe:
     def close(self) -> None:
         self.ctx.try_shutdown()
         self.thread.join(2.0)
+        # FastSpinner holds the entities' handles between turns: release them, or destroying
+        # the node is deferred and its subscriptions stay in the graph, where the next test's
+        # plant (same domain id) takes them for its new probe and starts too early
+        self.executor.shutdown(timeout_sec=0)
         self.node.destroy_node()
