@@ -20,6 +20,7 @@ import time
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import yaml
 
 from ftc_control.cli.launch import Graph
@@ -176,7 +177,7 @@ def run_scenario(graph: Graph, monitor: Monitor, name: str, params: Path, ns: st
     monitor.watch(f"{ns}/plant/ground_truth")
     graph.start(plant, MODULES["plant_simulator"],
                 ros + ["-p", f"max_duration:={float(duration)}",
-                       "-p", "wait_for_nodes:=[bag_recorder]"])
+                       "-p", "wait_for_nodes:=[bag_recorder,velocity_observer@joint_states]"])
     target = int(round(duration * 1e9))
     while True:
         status = graph.poll().get(plant)
@@ -246,6 +247,11 @@ def run(args: argparse.Namespace) -> int:
     wall = time.monotonic() - started
     labels = {(f"/{n}" if namespaced else ""): n for n, _ in chosen}
     runs, latency = runs_from_bag(bag, labels=labels)
+    for r in runs:
+        have = int(np.all(np.isfinite(r.p2), axis=1).sum())
+        if have < r.t.shape[0]:
+            print(f"ftc demo: warning: {r.scenario}: the bag has velocity estimates for {have} "
+                  f"of {r.t.shape[0]} samples (see {out / 'logs'})", file=sys.stderr)
     params = None
     if not args.no_sensitivity:
         params = {n: load_scenario_with(p) for n, p in chosen}

@@ -20,7 +20,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any, Mapping, Sequence
 
 import numpy as np
 import yaml
@@ -101,9 +101,11 @@ PLANT = SHARED + _model_rows("model", PAPER_ACTUAL, "actual plant") + [
               "torque answers it (lockstep always waits); false: run from the start, with zero "
               "torque until commands come", read_only=True),
     ParamSpec("wait_for_nodes", "string_array", [],
-              "hold the first sample until these nodes (e.g. bag_recorder) subscribe to "
-              "/joint_states, /plant/ground_truth and /clock, and the torque topic has a "
-              "publisher: nothing is published before a recorder listens", read_only=True),
+              "hold the first sample until these nodes subscribe and the torque topic has a "
+              "publisher: NAME waits for NAME on /joint_states, /plant/ground_truth and "
+              "/clock (a recorder: nothing is published before it listens); "
+              "NAME@TOPIC only on that one (joint_states, plant/ground_truth or clock; a "
+              "name may come again), e.g. velocity_observer@joint_states", read_only=True),
     ParamSpec("max_duration", "double", 0.0,
               "stop (and exit) after this much simulated time (s); 0 runs until stopped", low=0.0),
     ParamSpec("sensor.counts_per_revolution", "int", 0,
@@ -284,10 +286,48 @@ def reference_of(p: Mapping[str, Any]) -> SineReference:
                          p["reference.phase"], p["reference.offset"])
 
 
+PLANT_TOPICS = ("joint_states", "plant/ground_truth", "clock")
+
+
+def wait_for_nodes(entries: Sequence[str]) -> dict[str, tuple[str, ...]]:
+    """The plant's ``wait_for_nodes``: which node must subscribe to which of its topics.
+
+    Parameters
+    ----------
+    entries : sequence of str
+        ``NAME`` (every topic of :data:`PLANT_TOPICS`) or ``NAME@TOPIC`` (that one; a name
+        may come several times). ``@``, not ``:``, so that ``-p wait_for_nodes:=[...]`` on the
+        command line needs no quotes.
+
+    Returns
+    -------
+    dict
+        Node name -> topics (relative names, as in :data:`PLANT_TOPICS`).
+
+    Raises
+    ------
+    FtcParameterError
+        For an empty name or an unknown topic, naming ``wait_for_nodes``.
+    """
+    out: dict[str, tuple[str, ...]] = {}
+    for entry in entries:
+        name, sep, topic = (part.strip() for part in entry.partition("@"))
+        if not name or "/" in name:
+            raise FtcParameterError("wait_for_nodes", f"expected NAME or NAME@TOPIC with a "
+                                                      f"node name, got {entry!r}")
+        topics = (topic.strip("/"),) if sep else PLANT_TOPICS
+        if topics[0] not in PLANT_TOPICS:
+            raise FtcParameterError("wait_for_nodes", f"in {entry!r}: expected a topic among "
+                                                      f"{', '.join(PLANT_TOPICS)}, got "
+                                                      f"{topic!r}")
+        out[name] = tuple(dict.fromkeys(out.get(name, ()) + topics))
+    return out
+
+
 def build_node_objects(node: str, p: Mapping[str, Any]) -> dict[str, Any]:
     """Core objects of a node from its checked parameters (raises FtcParameterError)."""
     if node == "plant_simulator":
-        return {"plant": _arm(p, "model")}
+        return {"plant": _arm(p, "model"), "wait_for": wait_for_nodes(p["wait_for_nodes"])}
     if node == "velocity_observer":
         out: dict[str, Any] = {}
         if p["observer_type"] != "model_free":

@@ -40,6 +40,7 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
+from ftc_control.core.scenario import wait_for_nodes
 from ftc_control.core.simulate import Plant, PlantState, stamp_seconds
 from ftc_control.errors import FtcInputError
 from ftc_control.nodes.common import (PUBLISH, Throttle, all_finite, bind_parameters,
@@ -84,6 +85,7 @@ class PlantSimulator(Node):
         self.sub_tau = self.create_subscription(
             JointState, "ftc_controller/torque", self._on_torque,
             loop_input_qos(self.p["timing_mode"]), raw=True)
+        self.wait_for = wait_for_nodes(self.p["wait_for_nodes"])   # read-only parameter
         self.started = False
         self.seen_since: float | None = None
         self.checked_at = -1.0
@@ -114,26 +116,27 @@ class PlantSimulator(Node):
             self._publish_state()
 
     def _ready(self) -> bool:
-        """Have the nodes of ``wait_for_nodes`` subscribed (to every topic of the plant), and
-        is there a torque publisher?
+        """Have the nodes of ``wait_for_nodes`` subscribed (each to its topics of the plant),
+        and is there a torque publisher?
 
         The condition must hold for :data:`SETTLE` seconds (announced is not yet matched)
         before the first sample goes out.
         """
         if self.started:
             return True
-        wanted = list(self.p["wait_for_nodes"])
+        wanted = self.wait_for
         if not wanted:
             return True
         now = time.monotonic()
         if now - self.checked_at < 0.02:   # the realtime timer asks every period
             return False
         self.checked_at = now
-        topics = [self.pub_js.topic_name, self.pub_gt.topic_name]
-        if self.pub_clock is not None:
-            topics.append(self.pub_clock.topic_name)
-        seen = all(set(wanted) <= {i.node_name for i in self.get_subscriptions_info_by_topic(t)}
-                   for t in topics) and self.sub_tau.get_publisher_count() >= 1
+        pubs = {"joint_states": self.pub_js, "plant/ground_truth": self.pub_gt,
+                "clock": self.pub_clock}    # no /clock in realtime mode
+        listeners = {t: {i.node_name for i in self.get_subscriptions_info_by_topic(p.topic_name)}
+                     for t, p in pubs.items() if p is not None}
+        seen = all(name in listeners[t] for name, topics in wanted.items()
+                   for t in topics if t in listeners) and self.sub_tau.get_publisher_count() >= 1
         if not seen:
             self.seen_since = None
         elif self.seen_since is None:

@@ -17,7 +17,10 @@ model_free
 Time base: the step is taken from header stamps (receive time when a stamp is zero). A repeat
 of the last sample (same stamp, same positions) re-sends the last estimate (the lockstep plant
 re-sends sample 0 until it is answered; in realtime mode with a warning); the same stamp with
-other positions is skipped with a warning. A stamp that goes backwards (a bag that loops, a
+other positions is skipped with a warning. Lockstep, model-based: a sample waits until the
+torque answering the previous one has come (it carries U); a torque that will not come (one for
+a later sample came first, or the plant sent the waiting sample two more times) is warned about
+and the previous U held. A stamp that goes backwards (a bag that loops, a
 simulator reset) or a gap longer than ``max_gap`` resets the estimator with a warning; a
 non-finite position is skipped. Warnings are throttled (one per kind every 2 s).
 """
@@ -95,12 +98,15 @@ class VelocityObserverNode(Node):
         self.u_stamp: int | None = None       # stamp of the torque that gave the held U
         self.queue: deque[bytes] = deque()    # lockstep: samples waiting for that torque
         self.early: dict[int, np.ndarray] = {}  # torques for samples not processed yet
+        self.lost_torques = 0
+        self.head_repeats = 0                 # repeats of the sample at the queue's head
         self.pub = self.create_publisher(JointState, "~/joint_states", PUBLISH)
         self.create_subscription(JointState, "joint_states", self._on_joint_states,
                                  input_qos(p["timing_mode"]), raw=True)
         if not self.est.model_free:
-            self.create_subscription(JointState, "ftc_controller/torque", self._on_torque,
-                                     input_qos(p["timing_mode"]), raw=True)
+            self.sub_tau = self.create_subscription(
+                JointState, "ftc_controller/torque", self._on_torque,
+                input_qos(p["timing_mode"]), raw=True)
         self.est.warm_up(len(self.joints))
         self.get_logger().info(
             f"velocity_observer: {p['observer_type']} for joints {self.joints}, "
@@ -122,9 +128,21 @@ class VelocityObserverNode(Node):
         if self.lockstep and not self.est.model_free:
             if self._answer_repeat(data):
                 return
-            # lockstep: the torque answering the last sample carries U for the next interval;
-            # a later sample can overtake it (different publishers), so samples wait in order
-            self.queue.append(data)
+            if len(self.queue) == 1 and data == self.queue[0]:
+                # the plant sent the sample that waits here again: it had the torque this
+                # sample waits for (it stepped on it) and has waited 0.2 s for the next one.
+                # That torque may be ready in this same wake (after a stall): take it first;
+                # and it may still be on its way: lost only at the second repeat (0.4 s)
+                self._take_pending_torques()
+                if not self.queue:
+                    return   # it came: the sample was processed, its estimate just went out
+                self.head_repeats += 1
+                if self.head_repeats >= 2:
+                    self._torque_lost("the plant sent the waiting sample two more times")
+            else:
+                # lockstep: the torque answering the last sample carries U for the next
+                # interval; a later sample can overtake it (other publisher): samples wait
+                self.queue.append(data)
             self._drain()
             return
         self._process(data)
@@ -150,15 +168,41 @@ class VelocityObserverNode(Node):
         return True
 
     def _drain(self) -> None:
-        """Process queued samples while the torque of the previous one is known."""
+        """Process queued samples while the torque of the previous one is known.
+
+        The controller answers samples in order, over a reliable link: a torque for a later
+        sample shows that the awaited one will not come (it was sent before this subscription
+        was matched, at start-up).
+        """
         while self.queue:
             if self.last_stamp is not None and self.u_stamp != self.last_stamp:
                 tau = self.early.pop(self.last_stamp, None)
-                if tau is None:
+                if tau is not None:
+                    self._set_input(self.last_stamp, tau)
+                elif any(s > self.last_stamp for s in self.early):
+                    self._torque_lost("a torque for a later sample came first")
+                else:
                     return
-                self._set_input(self.last_stamp, tau)
                 continue
+            self.head_repeats = 0
             self._process(self.queue.popleft())
+
+    def _take_pending_torques(self) -> None:
+        """Take and use the torque messages already delivered to this node."""
+        while True:
+            info = self.sub_tau.handle.take_message(self.sub_tau.msg_type, True)
+            if info is None:
+                return
+            self._on_torque(info[0])
+
+    def _torque_lost(self, why: str) -> None:
+        """Lockstep: the torque answering the last sample will not come; U stays as it was."""
+        self.lost_torques += 1
+        self.warn.warn("lost", f"velocity_observer: the torque answering the sample at t = "
+                               f"{(self.last_stamp or 0) * 1e-9:.9g} s did not come ({why}); "
+                               f"the previous commanded acceleration is held "
+                               f"({self.lost_torques} so far)")
+        self.u_stamp = self.last_stamp
 
     def _process(self, data: bytes) -> None:
         """One measurement: time base, observer step, publish."""
@@ -192,6 +236,7 @@ class VelocityObserverNode(Node):
             self.u_stamp = None
             if self.obs_state is not None:
                 self.warn.warn(f"reset{d.reason}", f"velocity_observer: {d.message}")
+                self.early.clear()   # torques kept for samples of the run before the reset
             self._reset(d.t, q)
         elif self.est.model_free:
             self.obs_state, _, _ = dif.step(self.est.diff, self.obs_state, d.dt, q)
@@ -214,7 +259,7 @@ class VelocityObserverNode(Node):
 
     def _on_torque(self, data: bytes) -> None:
         """F̂ = U = M0(q_k)^-1 (τ_k - h0(q_k, p̂2_k)), held until the next sample."""
-        if self.obs_state is None or self.est.model_free:
+        if self.est.model_free or (self.obs_state is None and not self.lockstep):
             return
         try:
             msg = decode_joint_state(data)
@@ -229,7 +274,8 @@ class VelocityObserverNode(Node):
         if self.lockstep:
             if self.last_stamp is None or msg.stamp_ns > self.last_stamp:
                 # answers a sample not processed yet (a controller with measured velocity
-                # does not wait for the estimate): keep it for that sample
+                # does not wait for the estimate; or its sample is still on the way, from
+                # another publisher): keep it for that sample
                 self.early[msg.stamp_ns] = tau
                 while len(self.early) > 4096:
                     self.early.pop(next(iter(self.early)))

@@ -56,14 +56,15 @@ class RunData:
                             v=self.v[ok] if ok.all() else None,
                             v_hat=self.p2[ok] if ok.all() else None,
                             transient=transient, settling_tol=settling_tol)
-        if not ok.all() and ok.any():
+        if not ok.all():
+            m["velocity_estimate_samples"] = int(ok.sum())
+        if not ok.all() and ok.sum() >= 2:
             sub = compute_metrics(self.t[ok], self.q[ok], self.qd[ok], self.tau[ok], self.joints,
                                   v=self.v[ok], v_hat=self.p2[ok], transient=transient,
                                   settling_tol=settling_tol)
             for j in self.joints:
                 m["joints"][j]["rms_velocity_error_rad_s"] = \
                     sub["joints"][j]["rms_velocity_error_rad_s"]
-            m["velocity_estimate_samples"] = int(ok.sum())
         m["scenario"] = self.scenario
         m["source"] = self.source
         m["duration_s"] = float(self.t[-1] - self.t[0])

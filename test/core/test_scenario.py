@@ -67,6 +67,10 @@ BAD = [
     ("rate_hz=-5.0", "rate_hz"),
     ("cpu_dma_latency_us=-2", "cpu_dma_latency_us"),
     ("realtime_priority=100", "realtime_priority"),
+    ("plant_simulator:wait_for_nodes=[bag_recorder@tf]", "wait_for_nodes"),
+    ("plant_simulator:wait_for_nodes=[\"@joint_states\"]", "wait_for_nodes"),
+    ("plant_simulator:wait_for_nodes=[velocity_observer@]", "wait_for_nodes"),
+    ("plant_simulator:wait_for_nodes=[a/b]", "wait_for_nodes"),
     ("joints=[a, a]", "joints"),
     ("joints=[a, b, c]", "model.viscous_friction"),
     ("scenario_typo=oftc1", "scenario_typo"),
@@ -117,3 +121,12 @@ def test_overrides_round_trip(tmp_path: Path) -> None:
     assert all(isinstance(x, float) for x in ints.params["ftc_controller"]["k1"])
     with pytest.raises(FtcParameterError, match="NAME=VALUE"):
         load_scenario_with(scenario_path("oftc1"), ["rate_hz"])
+
+
+def test_wait_for_nodes_forms() -> None:
+    from ftc_control.core.scenario import PLANT_TOPICS, wait_for_nodes
+    assert wait_for_nodes([]) == {}
+    assert wait_for_nodes(["bag_recorder", "velocity_observer@joint_states",
+                           "probe@/clock", "probe @ plant/ground_truth", "probe@clock"]) == {
+        "bag_recorder": PLANT_TOPICS, "velocity_observer": ("joint_states",),
+        "probe": ("clock", "plant/ground_truth")}

@@ -37,7 +37,7 @@ def _start(graph: Graph, params: Path, probe: Probe,
         edges["/velocity_observer/joint_states"] = ["ftc_controller"]
     assert probe.wait_edges(edges, 30), "observer and controller did not connect"
     graph.start("plant_simulator", NODES["plant_simulator"],
-                ["--ros-args", "--params-file", str(params), "-p", "wait_for_nodes:=[probe]",
+                ["--ros-args", "--params-file", str(params), "-p", "wait_for_nodes:=[probe,velocity_observer@joint_states]",
                  *extra.get("plant_simulator", [])])
 
 

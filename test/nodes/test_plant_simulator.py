@@ -287,3 +287,37 @@ def test_realtime_clock_starts_at_the_first_answer(ros_domain: int, tmp_path: Pa
         assert rig.proc.wait(timeout=2.0) == 0
     finally:
         rig.close()
+
+
+class MeasurementOnlyRig(NodeRig):
+    """A peer that subscribes to /joint_states only (an observer, not a recorder)."""
+
+    def __init__(self, domain: int, workdir: Path, doc: dict[str, Any]) -> None:
+        path = workdir / "plant.yaml"
+        path.write_text(yaml.safe_dump(doc))
+        self.start_peer(domain, PEER)
+        self.measured: list[JointState] = []
+        self.pub = self.node.create_publisher(JointState, "/ftc_controller/torque", QOS)
+        self.node.create_subscription(JointState, "/joint_states", self.measured.append, QOS)
+        self.start_node(domain, workdir, "plant_simulator", ["--params-file", str(path)])
+
+
+@pytest.mark.parametrize("entries, starts", [([PEER], False), ([f"{PEER}@joint_states"], True),
+                                             ([f"{PEER}@joint_states", f"{PEER}@clock"], False)])
+def test_wait_for_nodes_names_the_topics_to_wait_for(ros_domain: int, tmp_path: Path,
+                                                     entries: list[str], starts: bool) -> None:
+    """``NAME`` waits for NAME on every topic of the plant, ``NAME@TOPIC`` on that one only:
+    a peer listening to /joint_states alone releases the first sample only in the second
+    form."""
+    rig = MeasurementOnlyRig(ros_domain, tmp_path, params(wait_for_nodes=entries))
+    try:
+        came = rig.spin_until(lambda: bool(rig.measured), 10.0 if starts else 3.0)
+        assert came == starts, rig.log()
+        if starts:
+            assert stamp_of(rig.measured[0]) == 0
+        else:
+            assert "waiting for" in rig.log(), rig.log()
+        rig.proc.send_signal(signal.SIGTERM)
+        assert rig.proc.wait(timeout=2.0) == 0
+    finally:
+        rig.close()

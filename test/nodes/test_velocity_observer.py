@@ -20,6 +20,7 @@ from typing import Callable, Iterator
 
 import numpy as np
 import pytest
+import yaml
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 
@@ -65,7 +66,7 @@ class Rig(NodeRig):
     """The observer process, the test's peer node, and the stream's clock."""
 
     def __init__(self, domain: int, workdir: Path, params_text: str = PARAMS,
-                 names: list[str] = ALL9) -> None:
+                 names: list[str] = ALL9, prime: bool = True) -> None:
         params = workdir / "observer.yaml"
         params.write_text(params_text)
         self.start_node(domain, workdir, "velocity_observer", ["--params-file", str(params)])
@@ -79,6 +80,8 @@ class Rig(NodeRig):
         ok = self.spin_until(lambda: self.proc.poll() is not None or (
             self.pub.get_subscription_count() > 0 and self.sub.get_publisher_count() > 0), 30.0)
         assert ok and self.proc.poll() is None, f"observer did not come up:\n{self.log()}"
+        if not prime:
+            return
         # best effort: the very first samples may be lost while matching completes
         first = len(self.outputs)
         deadline = time.monotonic() + 10.0
@@ -341,42 +344,128 @@ def test_model_based_observer_ignores_bad_torque_with_a_warning(ros_domain: int,
     assert code == 0, obs.log()
 
 
+LOCKSTEP_27 = ("velocity_observer:\n  ros__parameters:\n    observer_type: finite_time\n"
+               "    timing_mode: lockstep\n")
+JOINTS2 = ["joint1", "joint2"]
+
+
+def _lockstep_rig_waiting_for_a_torque(domain: int, workdir: Path) -> tuple[Rig, int]:
+    """A lockstep (27) observer that has processed sample k and waits for its torque."""
+    obs = Rig(domain, workdir, LOCKSTEP_27, names=JOINTS2)
+    assert obs.spin_until(lambda: obs.torque_pub.get_subscription_count() > 0, 10.0)
+    done = (max(stamp_of(m) for m in obs.outputs) - T0_NS) // PERIOD_NS
+    for j in range(done, obs.k - 1):        # the rig's other samples wait for their torques
+        before = len(obs.outputs)
+        obs.torque_pub.publish(_torque(obs, j))
+        obs.answer(obs.stamp(j + 1), before)
+    return obs, obs.k - 1
+
+
+def _torque(obs: Rig, k: int) -> JointState:
+    return joint_state(obs.stamp(k), JOINTS2, [], effort=[0.3 + 0.01 * k, -0.2])
+
+
 def test_lockstep_repeat_is_answered_before_its_torque(ros_domain: int, tmp_path: Path) -> None:
     """Lockstep, observer (27): the plant sends a sample again when its torque did not come.
     The observer has processed that sample and waits for its torque before the next one; the
     repeat must be answered at once with the same estimate, not queued behind that torque
     (which would stall the loop for good), and must not disturb what follows."""
-    joints = ["joint1", "joint2"]
-    params = ("velocity_observer:\n  ros__parameters:\n    observer_type: finite_time\n"
-              "    timing_mode: lockstep\n")
-    obs = Rig(ros_domain, tmp_path, params, names=joints)
+    obs, k = _lockstep_rig_waiting_for_a_torque(ros_domain, tmp_path)
     code = None
-
-    def torque_for(k: int) -> JointState:
-        return joint_state(obs.stamp(k), joints, [], effort=[0.3, -0.2])
     try:
-        assert obs.spin_until(lambda: obs.torque_pub.get_subscription_count() > 0, 10.0)
-        # the rig sent samples until one was answered; the others wait for their torques
-        done = (max(stamp_of(m) for m in obs.outputs) - T0_NS) // PERIOD_NS
-        for j in range(done, obs.k - 1):
-            before = len(obs.outputs)
-            obs.torque_pub.publish(torque_for(j))
-            obs.answer(obs.stamp(j + 1), before)
-        obs.torque_pub.publish(torque_for(obs.k - 1))
-        first = obs.good(1, names=joints)    # sample k, processed; its torque not sent yet
+        obs.torque_pub.publish(_torque(obs, k))
+        first = obs.good(1, names=JOINTS2)    # sample k + 1, processed; its torque not sent yet
         k = obs.k - 1
         mark = obs.mark()
         before = len(obs.outputs)
-        obs.send(joint_state(obs.stamp(k), joints, ramp(obs.stamp(k), joints)))
+        obs.send(joint_state(obs.stamp(k), JOINTS2, ramp(obs.stamp(k), JOINTS2)))
         repeat = obs.answer(obs.stamp(k), before, timeout=2.0)
         assert list(repeat.position) == list(first.position)
         assert list(repeat.velocity) == list(first.velocity)
-        obs.torque_pub.publish(torque_for(k))
-        nxt = obs.good(1, names=joints)      # sample k + 1 goes on as usual
+        obs.torque_pub.publish(_torque(obs, k))
+        nxt = obs.good(1, names=JOINTS2)      # sample k + 1 goes on as usual
         assert stamp_of(nxt) == obs.stamp(k + 1)
         assert np.all(np.isfinite(np.concatenate([nxt.position, nxt.velocity])))
         log = obs.log(mark)
-        assert "reset" not in log and "duplicate" not in log, log
+        assert "reset" not in log and "duplicate" not in log and "did not come" not in log, log
+    finally:
+        code = obs.close()
+    assert code == 0, obs.log()
+
+
+def test_lockstep_torque_before_the_first_sample_is_kept(ros_domain: int, tmp_path: Path
+                                                         ) -> None:
+    """The torque answering sample 0 can reach the observer before sample 0 itself (another
+    publisher): it is kept for that sample, and sample 1 is estimated with U from it, as the
+    core observer computes it."""
+    from ftc_control.core.observe import VelocityObserver, commanded_acceleration
+    from ftc_control.core.scenario import build_node_objects, validate_node
+    from ftc_control.core.spec import flatten
+
+    obs = Rig(ros_domain, tmp_path, LOCKSTEP_27, names=JOINTS2, prime=False)
+    code = None
+    try:
+        assert obs.spin_until(lambda: obs.torque_pub.get_subscription_count() > 0, 10.0)
+        obs.spin_until(lambda: False, 0.5)           # both ends matched
+        tau0 = [2.0, -1.0]
+        obs.torque_pub.publish(joint_state(obs.stamp(0), JOINTS2, [], effort=tau0))
+        obs.spin_until(lambda: False, 0.3)
+        assert not obs.outputs
+        first = obs.good(1, names=JOINTS2)
+        second = obs.good(1, names=JOINTS2)      # stalls for good if tau0 was dropped
+        p = validate_node("velocity_observer", flatten(yaml.safe_load(LOCKSTEP_27)[
+            "velocity_observer"]["ros__parameters"]) | {"joints": JOINTS2})
+        objs = build_node_objects("velocity_observer", p)
+        core = VelocityObserver(objs["observer"])
+        t0, t1 = obs.stamp(0) * 1e-9, obs.stamp(1) * 1e-9
+        q0, q1 = (np.array(ramp(s, JOINTS2)) for s in (obs.stamp(0), obs.stamp(1)))
+        st = core.init(t0, q0)
+        np.testing.assert_array_equal(first.velocity, st.p2)
+        held_zero = core.step(st, t1, q1)
+        st = core.with_input(st, commanded_acceleration(objs["nominal"], st.q, st.p2,
+                                                        np.array(tau0)))
+        st = core.step(st, t1, q1)
+        np.testing.assert_allclose(second.velocity, st.p2, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(second.position, st.p1, rtol=0, atol=1e-12)
+        assert np.abs(held_zero.p2 - st.p2).max() > 1e-6    # the torque made a difference
+    finally:
+        code = obs.close()
+    assert code == 0, obs.log()
+
+
+@pytest.mark.parametrize("how", ["later_torque", "repeat"])
+def test_lockstep_lost_torque_holds_u_and_goes_on(ros_domain: int, tmp_path: Path,
+                                                  how: str) -> None:
+    """A torque sent before the controller matched the observer never comes. The observer
+    learns it from a torque for a later sample (the controller answers in order), or, on the
+    loop, from the plant sending the waiting sample two more times; it warns, holds U, goes on
+    (without this it waited for good: a stalled demo, a deadlocked loop)."""
+    obs, k = _lockstep_rig_waiting_for_a_torque(ros_domain, tmp_path)
+    code = None
+    try:
+        mark = obs.mark()
+        before = len(obs.outputs)
+        nxt = obs.sample(JOINTS2)                         # sample k + 1 waits for torque k
+        obs.send(nxt)
+        obs.spin_until(lambda: False, 0.3)
+        assert not any(stamp_of(m) == obs.stamp(k + 1) for m in obs.outputs[before:])
+        if how == "later_torque":
+            obs.torque_pub.publish(_torque(obs, k + 1))   # torque k was lost
+        else:
+            obs.send(nxt)                                 # the plant re-sent sample k + 1:
+            obs.spin_until(lambda: False, 0.3)            # torque k may still be on its way
+            assert not any(stamp_of(m) == obs.stamp(k + 1) for m in obs.outputs[before:])
+            obs.send(nxt)                                 # and again: it is lost
+        out = obs.answer(obs.stamp(k + 1), before)
+        assert np.all(np.isfinite(np.concatenate([out.position, out.velocity])))
+        line = obs.wait_log("did not come", mark)
+        assert "WARN" in line and f"t = {obs.stamp(k) * 1e-9:.9g} s" in line, line
+        if how == "repeat":
+            obs.torque_pub.publish(_torque(obs, k + 1))
+        obs.good(1, names=JOINTS2)                        # and the loop goes on
+        obs.torque_pub.publish(_torque(obs, k + 2))
+        obs.good(1, names=JOINTS2)
+        assert sum(stamp_of(m) == obs.stamp(k + 1) for m in obs.outputs[before:]) == 1
     finally:
         code = obs.close()
     assert code == 0, obs.log()
