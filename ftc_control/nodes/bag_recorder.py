@@ -338,6 +338,7 @@ def main(args: Sequence[str] | None = None) -> int:
         print(f"error: bag '{options.output}' exists already; refusing to overwrite it "
               "(choose a new output directory)", file=sys.stderr)
         return 2
+    # no stop deadline (runtime.STOP_DEADLINE): closing a bag must not be cut short
     return run_node(lambda context: BagRecorder(context, options), argv)
 
 

@@ -35,7 +35,7 @@ from ftc_control.nodes.common import (PUBLISH, Throttle, all_finite, bind_parame
                                       decode_positions, finite_or_zero, loop_input_qos)
 from ftc_control.nodes.joint_state import (JointSelector, JointStateEncoder, decode_joint_state,
                                            encode_float64_multi_array)
-from ftc_control.nodes.runtime import run_node
+from ftc_control.nodes.runtime import STOP_DEADLINE, run_node
 
 PAIR_BUFFER = 32
 
@@ -168,7 +168,8 @@ class FtcControllerNode(Node):
 
 def main(args: Sequence[str] | None = None) -> int:
     """Entry point of ``ftc_controller``."""
-    return run_node(lambda ctx: FtcControllerNode(context=ctx), args)
+    return run_node(lambda ctx: FtcControllerNode(context=ctx), args,
+                    stop_deadline=STOP_DEADLINE)
 
 
 if __name__ == "__main__":

@@ -47,7 +47,7 @@ from ftc_control.nodes.common import (PUBLISH, Throttle, all_finite, bind_parame
                                       loop_input_qos)
 from ftc_control.nodes.joint_state import (JointSelector, JointStateEncoder, decode_joint_state,
                                            encode_clock, encode_float64_multi_array)
-from ftc_control.nodes.runtime import run_node
+from ftc_control.nodes.runtime import STOP_DEADLINE, run_node
 
 RESEND_PERIOD = 0.2
 #: Seconds the nodes to wait for must stay connected before the first sample goes out.
@@ -359,7 +359,8 @@ class PlantSimulator(Node):
 
 def main(args: Sequence[str] | None = None) -> int:
     """Entry point of ``plant_simulator``."""
-    return run_node(lambda ctx: PlantSimulator(context=ctx), args)
+    return run_node(lambda ctx: PlantSimulator(context=ctx), args,
+                    stop_deadline=STOP_DEADLINE)
 
 
 if __name__ == "__main__":

@@ -45,6 +45,7 @@ Two pieces:
 """
 from __future__ import annotations
 
+import faulthandler
 import gc
 import inspect
 import os
@@ -69,6 +70,7 @@ from rclpy.task import Future, Task
 from rclpy.utilities import timeout_sec_to_nsec
 
 from ftc_control.errors import FtcError
+from ftc_control.nodes.exit_timer import ExitTimer
 
 __all__ = ["FastSpinner", "run_node"]
 
@@ -453,13 +455,28 @@ class _SignalStop:
     thread blocked on that pipe completes :attr:`future`, whose done-callback
     wakes the executor. A second signal raises KeyboardInterrupt in the main
     thread (for a node stuck in a callback).
+
+    ``stop_deadline`` (s, or None): the process ends that long after the first signal (or
+    the end of the spin, whichever comes first), whatever holds it up. Past it, every
+    thread's stack goes to stderr and the process exits with status 0 if the node had
+    stopped (its spin ended, ``before_shutdown`` ran) and only the teardown hung, else 1.
+    Should C code hold the GIL (so that no Python thread runs), faulthandler prints the
+    stacks and an :class:`~ftc_control.nodes.exit_timer.ExitTimer` ends the process with the
+    same status :attr:`BACKSTOP_DELAY` later.
     """
 
     SIGNALS = (signal.SIGINT, signal.SIGTERM)
+    #: Seconds after ``stop_deadline`` at which the watchdog that needs no GIL ends it all.
+    BACKSTOP_DELAY = 0.3
 
-    def __init__(self) -> None:
+    def __init__(self, stop_deadline: Optional[float] = None) -> None:
+        self.stop_deadline = stop_deadline
         self.future = Future()
         self.signum: int | None = None
+        self.node_stopped = False    # see mark_stopped
+        self._exit_timer = ExitTimer()
+        self._arm_lock = threading.Lock()
+        self._armed = False
         self._count = 0
         self._read, self._write = os.pipe()
         os.set_blocking(self._write, False)
@@ -483,9 +500,48 @@ class _SignalStop:
                 return
             self.signum = data[0]
             if not self.future.done():
+                self.arm_deadline()
                 self.future.set_result(data[0])
 
+    def arm_deadline(self) -> None:
+        """Start the stop deadline (at the first signal, or when the spin ends for another
+        reason: ``max_duration``, an external shutdown); once only."""
+        with self._arm_lock:
+            if self.stop_deadline is None or self._armed:
+                return
+            self._armed = True
+        timer = threading.Timer(self.stop_deadline, self._deadline_passed)
+        timer.daemon = True
+        timer.start()
+        # the same without the GIL, should C code hold it: stacks, then _exit from C
+        backstop = self.stop_deadline + self.BACKSTOP_DELAY
+        if self._exit_timer.arm(time.monotonic() + backstop, 0 if self.node_stopped else 1):
+            faulthandler.dump_traceback_later(backstop - 0.1, exit=False)
+        else:
+            faulthandler.dump_traceback_later(backstop, exit=True)
+
+    def mark_stopped(self) -> None:
+        """The node's spin ended and ``before_shutdown`` ran: a hang from here on (the
+        teardown) ends the process with status 0."""
+        self.node_stopped = True
+        if self._exit_timer.deadline is not None:
+            self._exit_timer.arm(self._exit_timer.deadline, 0)
+
+    def _deadline_passed(self) -> None:
+        what = ("its teardown (DDS) did not finish" if self.node_stopped
+                else "the node did not stop")
+        try:
+            sys.stdout.flush()
+            print(f"ftc_control: still running {self.stop_deadline:g} s after the stop began: "
+                  f"{what}; ending the process. Every thread's stack:", file=sys.stderr,
+                  flush=True)
+            faulthandler.dump_traceback(file=sys.stderr, all_threads=True)
+            sys.stderr.flush()
+        finally:
+            os._exit(0 if self.node_stopped else 1)
+
     def close(self) -> None:
+        """Restore the signal handlers (an armed stop deadline stays: the process is ending)."""
         signal.set_wakeup_fd(self._old_fd)
         for s, old in self._old_handlers.items():
             signal.signal(s, old)
@@ -498,8 +554,14 @@ class _SignalStop:
         os.close(self._read)
 
 
+#: Seconds from SIGINT/SIGTERM to the end of a control node's process, at the most (plus
+#: ``_SignalStop.BACKSTOP_DELAY`` if C code holds the GIL); a stop takes about 0.2 s.
+STOP_DEADLINE = 1.2
+
+
 def run_node(build: Callable[[Context], Node], args: Optional[Sequence[str]] = None, *,
-             executor_factory: Callable[[Node], Executor] = FastSpinner) -> int:
+             executor_factory: Callable[[Node], Executor] = FastSpinner,
+             stop_deadline: Optional[float] = None) -> int:
     """Run one node until SIGINT/SIGTERM; the body of every node's ``main()``.
 
     Parameters
@@ -513,6 +575,11 @@ def run_node(build: Callable[[Context], Node], args: Optional[Sequence[str]] = N
         Command line without the program name (default ``sys.argv[1:]``).
     executor_factory : callable(Node) -> Executor
         Defaults to :class:`FastSpinner`.
+    stop_deadline : float or None
+        After SIGINT/SIGTERM, or once the spin has ended, the process ends within this many
+        seconds, whatever holds it up (see :class:`_SignalStop`). For a process's entry
+        point only (the control nodes pass :data:`STOP_DEADLINE`); None (default): no limit,
+        as a recorder closing a large bag or a program that goes on after the node needs.
 
     Returns
     -------
@@ -531,7 +598,7 @@ def run_node(build: Callable[[Context], Node], args: Optional[Sequence[str]] = N
     argv = list(sys.argv[1:] if args is None else args)
     context = Context()
     in_main = threading.current_thread() is threading.main_thread()
-    stopper = _SignalStop() if in_main else None
+    stopper = _SignalStop(stop_deadline) if in_main else None
     node: Optional[Node] = None
     executor: Optional[Executor] = None
     try:
@@ -565,9 +632,14 @@ def run_node(build: Callable[[Context], Node], args: Optional[Sequence[str]] = N
         except FtcError as exc:
             print(f"error: {exc}", file=sys.stderr)
             return 1
+        finally:
+            if stopper is not None:
+                stopper.arm_deadline()   # however the spin ended: the process ends in time
         hook = getattr(node, "before_shutdown", None)
         if hook is not None and context.ok():
             hook()
+        if stopper is not None:
+            stopper.mark_stopped()
         return 0
     except KeyboardInterrupt:
         return 0

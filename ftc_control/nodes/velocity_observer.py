@@ -44,7 +44,7 @@ from ftc_control.nodes.common import (PUBLISH, Throttle, all_finite, bind_parame
                                       input_qos)
 from ftc_control.nodes.joint_state import (JointSelector, JointStateEncoder, decode_joint_state,
                                            peek_stamp)
-from ftc_control.nodes.runtime import run_node
+from ftc_control.nodes.runtime import STOP_DEADLINE, run_node
 
 
 class Estimator:
@@ -296,7 +296,8 @@ class VelocityObserverNode(Node):
         self.u_stamp = stamp
 def main(args: Sequence[str] | None = None) -> int:
     """Entry point of ``velocity_observer``."""
-    return run_node(lambda ctx: VelocityObserverNode(context=ctx), args)
+    return run_node(lambda ctx: VelocityObserverNode(context=ctx), args,
+                    stop_deadline=STOP_DEADLINE)
 
 
 if __name__ == "__main__":

@@ -294,3 +294,75 @@ def test_qos_events_are_still_delivered() -> None:
         spinner.shutdown()
         node.destroy_node()
         rclpy.try_shutdown(context=ctx)
+
+
+STUCK = textwrap.dedent("""
+    import re
+    import sys
+    import time
+    from rclpy.node import Node
+    from ftc_control.nodes.runtime import run_node
+
+    WHERE, HOW = sys.argv[1], sys.argv[2]
+
+    def hang():
+        if HOW == "gil":     # C code that holds the GIL (as Fast DDS's did): no thread runs
+            re.match(r"(a|aa)+$", "a" * 90 + "b")
+        else:
+            time.sleep(30)
+
+    class Stuck(Node):
+        def __init__(self, context):
+            super().__init__("stuck_probe", context=context)
+            print("ready", flush=True)
+
+        def before_shutdown(self):
+            if WHERE == "stop":
+                hang()                  # the node does not stop
+
+        def destroy_node(self):
+            if WHERE == "teardown":
+                hang()                  # the teardown hangs
+            super().destroy_node()
+
+    sys.exit(run_node(Stuck, sys.argv[3:], stop_deadline=0.5))
+""")
+
+
+@pytest.mark.parametrize("where, how, status, what", [
+    ("stop", "sleep", 1, "the node did not stop"),
+    ("teardown", "sleep", 0, "its teardown (DDS) did not finish"),
+    ("stop", "gil", 1, None),
+    ("teardown", "gil", 0, None),
+    ("nowhere", "-", 0, None),
+])
+def test_the_process_ends_by_the_stop_deadline(ros_domain: int, where: str, how: str,
+                                               status: int, what: str | None) -> None:
+    """Whatever holds up a stop, the process ends ``stop_deadline`` after SIGTERM, with the
+    stacks of its threads on stderr (showing where it hung), and status 0 only if the node
+    itself had stopped; also when C code holds the GIL (then faulthandler prints the stacks,
+    and the exit comes from a POSIX timer, BACKSTOP_DELAY later)."""
+    proc = subprocess.Popen([sys.executable, "-c", STUCK, where, how], env=_env(ros_domain),
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        assert _read_line(proc, 20.0) == "ready"
+        time.sleep(0.3)                           # into the spin loop
+        sent = time.monotonic()
+        proc.send_signal(signal.SIGTERM)
+        _, err = proc.communicate(timeout=10)
+        took = time.monotonic() - sent
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == status, err
+    if where == "nowhere":
+        assert "still running" not in err and "Timeout" not in err and took < 0.5, (took, err)
+        return
+    if how == "gil":
+        assert 0.75 < took < 0.5 + 0.3 + 0.5, took     # the backstop, 0.3 s after the deadline
+        assert "Timeout (0:00:00.7" in err and "still running" not in err, err
+    else:
+        assert 0.45 < took < 0.5 + 0.3, took            # the deadline
+        assert f"still running 0.5 s after the stop began: {what}" in err, err
+    hung_in = "before_shutdown" if where == "stop" else "destroy_node"
+    assert f"in {hung_in}" in err, err            # faulthandler's stack of the main thread
