@@ -330,7 +330,7 @@ def main(args: Sequence[str] | None = None) -> int:
         Exit status (0 after SIGINT/SIGTERM or --max-duration; 2 on a bad
         option or an existing output).
     """
-    from ftc_control.nodes.runtime import run_node
+    from ftc_control.nodes.runtime import STOP_DEADLINE, run_node
 
     argv = list(sys.argv[1:] if args is None else args)
     options = build_parser().parse_args(remove_ros_args(["bag_recorder", *argv])[1:])
@@ -338,8 +338,10 @@ def main(args: Sequence[str] | None = None) -> int:
         print(f"error: bag '{options.output}' exists already; refusing to overwrite it "
               "(choose a new output directory)", file=sys.stderr)
         return 2
-    # no stop deadline (runtime.STOP_DEADLINE): closing a bag must not be cut short
-    return run_node(lambda context: BagRecorder(context, options), argv)
+    # no stop deadline: closing a bag must not be cut short; once it is closed (the end of
+    # before_shutdown), the DDS teardown gets the control nodes' deadline
+    return run_node(lambda context: BagRecorder(context, options), argv,
+                    teardown_deadline=STOP_DEADLINE)
 
 
 if __name__ == "__main__":

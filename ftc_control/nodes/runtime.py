@@ -462,15 +462,18 @@ class _SignalStop:
     stopped (its spin ended, ``before_shutdown`` ran) and only the teardown hung, else 1.
     Should C code hold the GIL (so that no Python thread runs), faulthandler prints the
     stacks and an :class:`~ftc_control.nodes.exit_timer.ExitTimer` ends the process with the
-    same status :attr:`BACKSTOP_DELAY` later.
+    same status :attr:`BACKSTOP_DELAY` later. ``teardown_deadline`` (s, or None): the same,
+    counted from the end of ``before_shutdown`` (a recorder: its bag is closed by then).
     """
 
     SIGNALS = (signal.SIGINT, signal.SIGTERM)
     #: Seconds after ``stop_deadline`` at which the watchdog that needs no GIL ends it all.
     BACKSTOP_DELAY = 0.3
 
-    def __init__(self, stop_deadline: Optional[float] = None) -> None:
+    def __init__(self, stop_deadline: Optional[float] = None,
+                 teardown_deadline: Optional[float] = None) -> None:
         self.stop_deadline = stop_deadline
+        self.teardown_deadline = teardown_deadline
         self.future = Future()
         self.signum: int | None = None
         self.node_stopped = False    # see mark_stopped
@@ -506,35 +509,40 @@ class _SignalStop:
     def arm_deadline(self) -> None:
         """Start the stop deadline (at the first signal, or when the spin ends for another
         reason: ``max_duration``, an external shutdown); once only."""
+        if self.stop_deadline is not None:
+            self._arm(self.stop_deadline, "the stop began")
+
+    def mark_stopped(self) -> None:
+        """The node's spin ended and ``before_shutdown`` ran: a hang from here on (the
+        teardown) ends the process with status 0; the teardown deadline starts now."""
+        self.node_stopped = True
+        if self._exit_timer.deadline is not None:
+            self._exit_timer.arm(self._exit_timer.deadline, 0)
+        if self.teardown_deadline is not None:
+            self._arm(self.teardown_deadline, "the node stopped")
+
+    def _arm(self, seconds: float, since: str) -> None:
         with self._arm_lock:
-            if self.stop_deadline is None or self._armed:
+            if self._armed:
                 return
             self._armed = True
-        timer = threading.Timer(self.stop_deadline, self._deadline_passed)
+        timer = threading.Timer(seconds, self._deadline_passed, (seconds, since))
         timer.daemon = True
         timer.start()
         # the same without the GIL, should C code hold it: stacks, then _exit from C
-        backstop = self.stop_deadline + self.BACKSTOP_DELAY
+        backstop = seconds + self.BACKSTOP_DELAY
         if self._exit_timer.arm(time.monotonic() + backstop, 0 if self.node_stopped else 1):
             faulthandler.dump_traceback_later(backstop - 0.1, exit=False)
         else:
             faulthandler.dump_traceback_later(backstop, exit=True)
 
-    def mark_stopped(self) -> None:
-        """The node's spin ended and ``before_shutdown`` ran: a hang from here on (the
-        teardown) ends the process with status 0."""
-        self.node_stopped = True
-        if self._exit_timer.deadline is not None:
-            self._exit_timer.arm(self._exit_timer.deadline, 0)
-
-    def _deadline_passed(self) -> None:
+    def _deadline_passed(self, seconds: float, since: str) -> None:
         what = ("its teardown (DDS) did not finish" if self.node_stopped
                 else "the node did not stop")
         try:
             sys.stdout.flush()
-            print(f"ftc_control: still running {self.stop_deadline:g} s after the stop began: "
-                  f"{what}; ending the process. Every thread's stack:", file=sys.stderr,
-                  flush=True)
+            print(f"ftc_control: still running {seconds:g} s after {since}: {what}; ending "
+                  f"the process. Every thread's stack:", file=sys.stderr, flush=True)
             faulthandler.dump_traceback(file=sys.stderr, all_threads=True)
             sys.stderr.flush()
         finally:
@@ -561,7 +569,8 @@ STOP_DEADLINE = 1.2
 
 def run_node(build: Callable[[Context], Node], args: Optional[Sequence[str]] = None, *,
              executor_factory: Callable[[Node], Executor] = FastSpinner,
-             stop_deadline: Optional[float] = None) -> int:
+             stop_deadline: Optional[float] = None,
+             teardown_deadline: Optional[float] = None) -> int:
     """Run one node until SIGINT/SIGTERM; the body of every node's ``main()``.
 
     Parameters
@@ -580,6 +589,9 @@ def run_node(build: Callable[[Context], Node], args: Optional[Sequence[str]] = N
         seconds, whatever holds it up (see :class:`_SignalStop`). For a process's entry
         point only (the control nodes pass :data:`STOP_DEADLINE`); None (default): no limit,
         as a recorder closing a large bag or a program that goes on after the node needs.
+    teardown_deadline : float or None
+        The same, counted from the end of ``before_shutdown`` (the recorder passes
+        :data:`STOP_DEADLINE`: its bag is complete by then, only the DDS teardown is left).
 
     Returns
     -------
@@ -598,7 +610,7 @@ def run_node(build: Callable[[Context], Node], args: Optional[Sequence[str]] = N
     argv = list(sys.argv[1:] if args is None else args)
     context = Context()
     in_main = threading.current_thread() is threading.main_thread()
-    stopper = _SignalStop(stop_deadline) if in_main else None
+    stopper = _SignalStop(stop_deadline, teardown_deadline) if in_main else None
     node: Optional[Node] = None
     executor: Optional[Executor] = None
     try:

@@ -303,7 +303,7 @@ STUCK = textwrap.dedent("""
     from rclpy.node import Node
     from ftc_control.nodes.runtime import run_node
 
-    WHERE, HOW = sys.argv[1], sys.argv[2]
+    WHERE, HOW, DEADLINE = sys.argv[1], sys.argv[2], sys.argv[3]
 
     def hang():
         if HOW == "gil":     # C code that holds the GIL (as Fast DDS's did): no thread runs
@@ -319,13 +319,17 @@ STUCK = textwrap.dedent("""
         def before_shutdown(self):
             if WHERE == "stop":
                 hang()                  # the node does not stop
+            if DEADLINE == "teardown":
+                time.sleep(1.0)         # a recorder closing a bag: longer than the deadline
+                print("closed", flush=True)
 
         def destroy_node(self):
             if WHERE == "teardown":
                 hang()                  # the teardown hangs
             super().destroy_node()
 
-    sys.exit(run_node(Stuck, sys.argv[3:], stop_deadline=0.5))
+    KIND = "teardown_deadline" if DEADLINE == "teardown" else "stop_deadline"
+    sys.exit(run_node(Stuck, sys.argv[4:], **{KIND: 0.5}))
 """)
 
 
@@ -342,7 +346,8 @@ def test_the_process_ends_by_the_stop_deadline(ros_domain: int, where: str, how:
     stacks of its threads on stderr (showing where it hung), and status 0 only if the node
     itself had stopped; also when C code holds the GIL (then faulthandler prints the stacks,
     and the exit comes from a POSIX timer, BACKSTOP_DELAY later)."""
-    proc = subprocess.Popen([sys.executable, "-c", STUCK, where, how], env=_env(ros_domain),
+    proc = subprocess.Popen([sys.executable, "-c", STUCK, where, how, "stop"],
+                            env=_env(ros_domain),
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
         assert _read_line(proc, 20.0) == "ready"
@@ -366,3 +371,30 @@ def test_the_process_ends_by_the_stop_deadline(ros_domain: int, where: str, how:
         assert f"still running 0.5 s after the stop began: {what}" in err, err
     hung_in = "before_shutdown" if where == "stop" else "destroy_node"
     assert f"in {hung_in}" in err, err            # faulthandler's stack of the main thread
+
+
+@pytest.mark.parametrize("how", ["sleep", "gil"])
+def test_the_teardown_deadline_starts_when_the_node_has_stopped(ros_domain: int,
+                                                                how: str) -> None:
+    """``teardown_deadline`` (the recorder's) never cuts ``before_shutdown`` short (it takes
+    1 s here, twice the deadline), and still ends a teardown that hangs: status 0."""
+    proc = subprocess.Popen([sys.executable, "-c", STUCK, "teardown", how, "teardown"],
+                            env=_env(ros_domain), stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+    try:
+        assert _read_line(proc, 20.0) == "ready"
+        time.sleep(0.3)
+        sent = time.monotonic()
+        proc.send_signal(signal.SIGTERM)
+        out, err = proc.communicate(timeout=10)
+        took = time.monotonic() - sent
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 0, err
+    assert "closed" in out                         # before_shutdown ran to its end
+    late = 0.3 if how == "gil" else 0.0            # the backstop when the GIL is held
+    assert 1.0 + 0.5 + late - 0.05 < took < 1.0 + 0.5 + late + 0.5, took
+    if how == "sleep":
+        assert "still running 0.5 s after the node stopped: its teardown" in err, err
+    assert "in destroy_node" in err, err
