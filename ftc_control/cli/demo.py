@@ -20,7 +20,6 @@ import time
 from pathlib import Path
 from typing import Any
 
-import numpy as np
 import yaml
 
 from ftc_control.cli.launch import Graph
@@ -248,7 +247,7 @@ def run(args: argparse.Namespace) -> int:
     labels = {(f"/{n}" if namespaced else ""): n for n, _ in chosen}
     runs, latency = runs_from_bag(bag, labels=labels)
     for r in runs:
-        have = int(np.all(np.isfinite(r.p2), axis=1).sum())
+        have = int(r.estimated.sum())
         if have < r.t.shape[0]:
             print(f"ftc demo: warning: {r.scenario}: the bag has velocity estimates for {have} "
                   f"of {r.t.shape[0]} samples (see {out / 'logs'})", file=sys.stderr)

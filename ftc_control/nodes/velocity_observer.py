@@ -161,11 +161,15 @@ class VelocityObserverNode(Node):
             q = self.selector.select(msg, "position")
         except FtcInputError:
             return False   # _process reports it
-        if (msg.stamp_ns != self.last_stamp or q is None or self.last_q is None
-                or not np.array_equal(q, self.last_q)):
+        if q is None or not self._repeats_last(msg.stamp_ns, q):
             return False
         self.pub.publish(self.last_out)
         return True
+
+    def _repeats_last(self, stamp: int, q: Any) -> bool:
+        """Same stamp and same positions as the last sample processed (and answered)?"""
+        return (stamp == self.last_stamp and self.last_out is not None
+                and self.last_q is not None and np.array_equal(q, self.last_q))
 
     def _drain(self) -> None:
         """Process queued samples while the torque of the previous one is known.
@@ -217,8 +221,7 @@ class VelocityObserverNode(Node):
             self.warn.warn("input", f"ignoring /joint_states message: {exc}")
             return
         stamp = msg.stamp_ns
-        if (stamp == self.last_stamp and self.last_out is not None and (stamp or stamp_only)
-                and self.last_q is not None and np.array_equal(q, self.last_q)):
+        if (stamp or stamp_only) and self._repeats_last(stamp, q):
             # a repeat: answer it the same way (the lockstep plant re-sends sample 0 until it
             # is answered; in realtime nothing should send a sample twice)
             if not self.lockstep:

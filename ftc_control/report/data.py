@@ -48,10 +48,15 @@ class RunData:
         """From an offline simulation."""
         return cls(r.t, r.q, r.v, r.qd, r.vd, r.p2, r.tau, list(r.joints), r.scenario, "ftc sim")
 
+    @property
+    def estimated(self) -> np.ndarray:
+        """Boolean mask, shape (N,): the samples that have a (finite) velocity estimate."""
+        return np.all(np.isfinite(self.p2), axis=1)
+
     def metrics(self, *, transient: float = DEFAULT_TRANSIENT,
                 settling_tol: float = DEFAULT_SETTLING_TOL) -> dict[str, Any]:
         """:func:`ftc_control.core.metrics.compute_metrics` of this run."""
-        ok = np.all(np.isfinite(self.p2), axis=1)
+        ok = self.estimated
         m = compute_metrics(self.t, self.q, self.qd, self.tau, self.joints,
                             v=self.v[ok] if ok.all() else None,
                             v_hat=self.p2[ok] if ok.all() else None,

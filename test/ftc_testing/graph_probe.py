@@ -37,7 +37,8 @@ class Probe:
             self.node.create_subscription(JointState, "/joint_states", lambda _data: None, QOS,
                                           raw=True)
         # FastSpinner: rclpy's default executor falls behind a lockstep graph at 2,000+ steps/s
-        # on 5 topics, and the publishers keep only their last 100 samples for a slow reader
+        # on 5 topics, and a reader further behind than the publishers' history (common.PUBLISH)
+        # loses samples
         self.executor = FastSpinner(self.node)
         self.thread = threading.Thread(target=self._spin, daemon=True)
         self.thread.start()

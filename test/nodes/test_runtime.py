@@ -333,6 +333,24 @@ STUCK = textwrap.dedent("""
 """)
 
 
+def _sigterm_stuck(domain: int, *argv: str) -> tuple[int, str, str, float]:
+    """Start STUCK with ``argv``, SIGTERM it once it spins; (status, stdout, stderr, seconds
+    from the signal to its end)."""
+    proc = subprocess.Popen([sys.executable, "-c", STUCK, *argv], env=_env(domain),
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        assert _read_line(proc, 20.0) == "ready"
+        time.sleep(0.3)                           # into the spin loop
+        sent = time.monotonic()
+        proc.send_signal(signal.SIGTERM)
+        out, err = proc.communicate(timeout=10)
+        took = time.monotonic() - sent
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    return proc.returncode, out, err, took
+
+
 @pytest.mark.parametrize("where, how, status, what", [
     ("stop", "sleep", 1, "the node did not stop"),
     ("teardown", "sleep", 0, "its teardown (DDS) did not finish"),
@@ -346,20 +364,8 @@ def test_the_process_ends_by_the_stop_deadline(ros_domain: int, where: str, how:
     stacks of its threads on stderr (showing where it hung), and status 0 only if the node
     itself had stopped; also when C code holds the GIL (then faulthandler prints the stacks,
     and the exit comes from a POSIX timer, BACKSTOP_DELAY later)."""
-    proc = subprocess.Popen([sys.executable, "-c", STUCK, where, how, "stop"],
-                            env=_env(ros_domain),
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    try:
-        assert _read_line(proc, 20.0) == "ready"
-        time.sleep(0.3)                           # into the spin loop
-        sent = time.monotonic()
-        proc.send_signal(signal.SIGTERM)
-        _, err = proc.communicate(timeout=10)
-        took = time.monotonic() - sent
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-    assert proc.returncode == status, err
+    code, _, err, took = _sigterm_stuck(ros_domain, where, how, "stop")
+    assert code == status, err
     if where == "nowhere":
         assert "still running" not in err and "Timeout" not in err and took < 0.5, (took, err)
         return
@@ -378,20 +384,8 @@ def test_the_teardown_deadline_starts_when_the_node_has_stopped(ros_domain: int,
                                                                 how: str) -> None:
     """``teardown_deadline`` (the recorder's) never cuts ``before_shutdown`` short (it takes
     1 s here, twice the deadline), and still ends a teardown that hangs: status 0."""
-    proc = subprocess.Popen([sys.executable, "-c", STUCK, "teardown", how, "teardown"],
-                            env=_env(ros_domain), stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True)
-    try:
-        assert _read_line(proc, 20.0) == "ready"
-        time.sleep(0.3)
-        sent = time.monotonic()
-        proc.send_signal(signal.SIGTERM)
-        out, err = proc.communicate(timeout=10)
-        took = time.monotonic() - sent
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-    assert proc.returncode == 0, err
+    code, out, err, took = _sigterm_stuck(ros_domain, "teardown", how, "teardown")
+    assert code == 0, err
     assert "closed" in out                         # before_shutdown ran to its end
     late = 0.3 if how == "gil" else 0.0            # the backstop when the GIL is held
     assert 1.0 + 0.5 + late - 0.05 < took < 1.0 + 0.5 + late + 0.5, took
