@@ -48,7 +48,7 @@ JOINTS = [f"arm_joint_{i}" for i in range(1, 8)]
 def make_bag(path: Path, n: int, host: bool = False) -> None:
     """A /joint_states bag: 7 joints, sinusoids, 1 kHz with 0.1 ms jitter (or host-stamped)."""
     from ftc_control.bags.writer import BagWriter
-    from ftc_control.nodes.joint_state import JointStateEncoder
+    from ftc_control.messages.joint_state import JointStateEncoder
 
     rng = np.random.default_rng(0)
     t0 = 1_700_000_000 * 10**9

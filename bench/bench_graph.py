@@ -35,7 +35,7 @@ import time
 from pathlib import Path
 
 from ftc_control.cli.launch import Graph
-from ftc_control.core.scenario import scenario_path
+from ftc_control.core.simulation.scenario import scenario_path
 from ftc_control.nodes.tuning import machine_latency_target
 
 MODS = {n: f"ftc_control.nodes.{n}" for n in ("velocity_observer", "ftc_controller",

@@ -37,8 +37,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tools"))
 from hosts import Hosts, can_make_hosts, host_env  # noqa: E402
 
 from ftc_control.cli.launch import Graph  # noqa: E402
-from ftc_control.core.scenario import build_node_objects, load_scenario, scenario_path  # noqa: E402
-from ftc_control.core.simulate import simulate  # noqa: E402
+from ftc_control.core.simulation.scenario import (build_node_objects, load_scenario, scenario_path)  # noqa: E402
+from ftc_control.core.simulation.closed_loop import simulate  # noqa: E402
 
 MODS = {n: f"ftc_control.nodes.{n}" for n in ("velocity_observer", "ftc_controller",
                                              "plant_simulator", "bag_recorder")}

@@ -19,8 +19,8 @@ import tempfile
 import time
 from pathlib import Path
 
-from ftc_control.core.scenario import load_scenario, scenario_path
-from ftc_control.core.simulate import simulate
+from ftc_control.core.simulation.scenario import load_scenario, scenario_path
+from ftc_control.core.simulation.closed_loop import simulate
 
 TARGET_S = 60.0
 

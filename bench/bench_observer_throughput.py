@@ -14,7 +14,8 @@ import time
 
 import numpy as np
 
-from ftc_control.core import differentiator as D, timebase as T
+from ftc_control.core.observers import differentiator as D
+from ftc_control.core.observers import timebase as T
 
 
 def _best(fn, repeats: int = 3) -> float:

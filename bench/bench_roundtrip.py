@@ -8,7 +8,7 @@ Variants (the same in every process of a run):
     reads ``position`` into numpy and builds a new message.
 ``default-raw``
     ``SingleThreadedExecutor``, raw (serialized) subscriptions and publishes;
-    each hop decodes and re-encodes with :mod:`ftc_control.nodes.joint_state`.
+    each hop decodes and re-encodes with :mod:`ftc_control.messages.joint_state`.
 ``fast-raw``
     :class:`ftc_control.nodes.runtime.FastSpinner`, raw messages + the codec.
 
@@ -62,7 +62,7 @@ class _Hop:
     def __init__(self, node, variant: str, src: str, dst: str, on_message) -> None:
         from sensor_msgs.msg import JointState
 
-        from ftc_control.nodes.joint_state import JointStateEncoder, decode_joint_state
+        from ftc_control.messages.joint_state import JointStateEncoder, decode_joint_state
         self.variant = variant
         self.pub = node.create_publisher(JointState, dst, _qos())
         self.raw = variant != "default-msg"

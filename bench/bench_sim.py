@@ -18,9 +18,9 @@ from pathlib import Path
 
 import numpy as np
 
-from ftc_control.core.model import TwoLinkArm
-from ftc_control.core.scenario import load_scenario, scenario_path
-from ftc_control.core.simulate import simulate
+from ftc_control.core.dynamics.model import TwoLinkArm
+from ftc_control.core.simulation.scenario import load_scenario, scenario_path
+from ftc_control.core.simulation.closed_loop import simulate
 
 
 def naive_plant(duration: float) -> float:

@@ -3,7 +3,7 @@
 ``ftc sim``'s loop (``simulate``) of ``config/panda_oftc1.yaml``: 5 s at 1 kHz control with
 10 RK4 substeps (10 kHz plant), 7 joints, on one core; the two-link OFTC1 beside it. In the
 same run, the plant alone two ways, to show why the plant has its own compiled dynamics
-(core/rigid_body.py): the compiled RK4 kernel, and the same RK4 written in Python around
+(core/dynamics/rigid_body.py): the compiled RK4 kernel, and the same RK4 written in Python around
 ``pinocchio.aba`` (what the plant would cost on Pinocchio's bindings alone).
 
     .venv/bin/python bench/bench_urdf_sim.py [--duration 5] [--repeat 5]
@@ -18,8 +18,8 @@ import time
 
 import numpy as np
 
-from ftc_control.core.scenario import build_node_objects, config_dir, load_scenario
-from ftc_control.core.simulate import simulate
+from ftc_control.core.simulation.scenario import build_node_objects, config_dir, load_scenario
+from ftc_control.core.simulation.closed_loop import simulate
 
 
 def time_sim(path: str, duration: float, repeat: int) -> list[float]:

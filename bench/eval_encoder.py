@@ -27,7 +27,9 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from ftc_control.core import baselines, differentiator as D, sensor  # noqa: E402
+from ftc_control.core.observers import baselines
+from ftc_control.core.observers import differentiator as D
+from ftc_control.core.dynamics import sensor  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 W1, W2 = 2 * np.pi, 2 * np.pi * 0.37
@@ -70,8 +72,8 @@ def plant_run(duration: float = 6.0):  # noqa: ANN201
     Returns t, q_meas, v_true, the (27) observer's estimate of the closed loop, and the
     acceleration and jerk bounds of the true motion after 1 s.
     """
-    from ftc_control.core.scenario import load_scenario_with, scenario_path
-    from ftc_control.core.simulate import simulate
+    from ftc_control.core.simulation.scenario import load_scenario_with, scenario_path
+    from ftc_control.core.simulation.closed_loop import simulate
     r = simulate(load_scenario_with(scenario_path("ftc_state"), [
         "plant_simulator:sensor.counts_per_revolution=65536",
         "plant_simulator:sensor.stamp_jitter=0.0001"]), duration)

@@ -28,10 +28,13 @@ sys.path.insert(0, str(ROOT / "test"))
 
 from ftc_testing.host_stamps import host_log  # noqa: E402
 
-from ftc_control.core import baselines, differentiator as D, kalman as K  # noqa: E402
-from ftc_control.core import observer_tuning as TU, timebase as T  # noqa: E402
-from ftc_control.core.scenario import load_scenario_with, scenario_path  # noqa: E402
-from ftc_control.core.simulate import simulate  # noqa: E402
+from ftc_control.core.observers import baselines
+from ftc_control.core.observers import differentiator as D
+from ftc_control.core.observers import kalman as K  # noqa: E402
+from ftc_control.core.tuning import observer as TU
+from ftc_control.core.observers import timebase as T  # noqa: E402
+from ftc_control.core.simulation.scenario import load_scenario_with, scenario_path  # noqa: E402
+from ftc_control.core.simulation.closed_loop import simulate  # noqa: E402
 from ftc_control.offline_observation import settings_from_values  # noqa: E402
 
 SETTLE = 0.1

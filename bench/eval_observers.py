@@ -14,9 +14,9 @@ import argparse
 
 import numpy as np
 
-from ftc_control.core import observer_tuning as TU
-from ftc_control.core.scenario import load_scenario_with, scenario_path
-from ftc_control.core.simulate import simulate
+from ftc_control.core.tuning import observer as TU
+from ftc_control.core.simulation.scenario import load_scenario_with, scenario_path
+from ftc_control.core.simulation.closed_loop import simulate
 
 
 def row(name: str, r) -> str:  # noqa: ANN001

@@ -29,8 +29,8 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from ftc_control.core import baselines  # noqa: E402
-from ftc_control.core.scenario import read_params_file  # noqa: E402
+from ftc_control.core.observers import baselines  # noqa: E402
+from ftc_control.core.simulation.scenario import read_params_file  # noqa: E402
 from ftc_control.offline_observation import (CsvColumns, load_csv,  # noqa: E402
                                              load_observer_settings, observe)
 from ftc_control.offline_observation.tuning import tune_file, write_tuned_params  # noqa: E402

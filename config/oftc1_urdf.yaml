@@ -4,7 +4,7 @@
 # model is the same URDF with the inertials of both links changed to give Section 5's
 # estimated parameters (p1..p4 = 0.0286, 0.01624, -0.00045, 0.004923; the mapping is in the
 # URDF's comment). Friction is given per joint. `ftc sim` of this file equals that of
-# config/oftc1.yaml (test/core/test_urdf_scenarios.py).
+# config/oftc1.yaml (test/core/simulation/test_urdf_scenarios.py).
 #   ftc sim --params config/oftc1_urdf.yaml --duration 5 --output runs/oftc1_urdf
 /**:
   ros__parameters:

@@ -7,7 +7,7 @@
 #   ftc sim --params config/panda_oftc1.yaml --duration 5 --output runs/panda
 #   ftc demo --params config/panda_oftc1.yaml --duration 5 --output runs/panda_live
 #
-# Gains, from the paper's conditions (test/core/test_urdf_scenarios.py recomputes them):
+# Gains, from the paper's conditions (test/core/simulation/test_urdf_scenarios.py recomputes them):
 # - Remark 4, k3_i > d_i, d bounding |w| = |M0^-1 rho|, the acceleration the nominal model
 #   misses. Along the reference (inverse dynamics of the actual arm with payload, friction
 #   and disturbance, forward dynamics of the nominal one): d = [4.0, 3.7, 4.3, 10.4, 8.0,

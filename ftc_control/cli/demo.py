@@ -25,9 +25,9 @@ import yaml
 
 from ftc_control.cli.launch import Graph
 from ftc_control.cli.progress import Progress
-from ftc_control.core.metrics import LATE_SHARE_LIMIT
-from ftc_control.core.scenario import load_scenario_with, scenario_path
-from ftc_control.core.urdf import resolve_urdf_path
+from ftc_control.core.simulation.metrics import LATE_SHARE_LIMIT
+from ftc_control.core.simulation.scenario import load_scenario_with, scenario_path
+from ftc_control.core.dynamics.urdf import resolve_urdf_path
 from ftc_control.errors import FtcBagError, FtcError
 
 SCENARIOS = ("ftc_state", "oftc1", "oftc2", "fidc")
@@ -135,7 +135,7 @@ class Monitor:
         from rclpy.qos import QoSProfile, ReliabilityPolicy
         from sensor_msgs.msg import JointState
 
-        from ftc_control.nodes.joint_state import decode_joint_state
+        from ftc_control.messages.joint_state import decode_joint_state
         if self.sub is not None:
             self.node.destroy_subscription(self.sub)
         self.stamp_ns = 0

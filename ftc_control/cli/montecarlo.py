@@ -14,9 +14,9 @@ from typing import Any, Sequence
 import numpy as np
 
 from ftc_control.cli.progress import Progress
-from ftc_control.core import montecarlo as mc
-from ftc_control.core.scenario import (ScenarioFile, apply_overrides, config_dir, parse_scenario,
-                                       read_params_file)
+from ftc_control.core.tuning import montecarlo as mc
+from ftc_control.core.simulation.scenario import (ScenarioFile, apply_overrides, config_dir,
+                                                  parse_scenario, read_params_file)
 from ftc_control.errors import FtcParameterError
 
 

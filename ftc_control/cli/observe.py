@@ -144,7 +144,7 @@ def csv_columns(args: argparse.Namespace) -> Any:
 def run(args: argparse.Namespace) -> int:
     """Run ``ftc observe``."""
     from ftc_control.cli.progress import Progress
-    from ftc_control.core import timebase as T
+    from ftc_control.core.observers import timebase as T
     from ftc_control.offline_observation import load_observer_settings, observe_file
 
     settings = load_observer_settings(args.params)

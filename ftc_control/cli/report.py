@@ -35,7 +35,7 @@ def default_output(bag: Path) -> Path:
 
 def run(args: argparse.Namespace) -> int:
     """Run ``ftc report``."""
-    from ftc_control.core.scenario import load_scenario
+    from ftc_control.core.simulation.scenario import load_scenario
     from ftc_control.report.from_bag import runs_from_bag
     from ftc_control.report.markdown import write_report
 

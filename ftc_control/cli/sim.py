@@ -9,8 +9,8 @@ from typing import Any
 import numpy as np
 
 from ftc_control.cli.progress import Progress
-from ftc_control.core.scenario import ScenarioFile, load_scenario_with
-from ftc_control.core.simulate import SimResult, simulate
+from ftc_control.core.simulation.scenario import ScenarioFile, load_scenario_with
+from ftc_control.core.simulation.closed_loop import SimResult, simulate
 from ftc_control.errors import FtcBagError
 
 #: Topics of CONTRACT.md and their types.
@@ -60,7 +60,7 @@ def write_sim_bag(result: SimResult, scenario: ScenarioFile, path: Path) -> int:
     sample's simulated time, in the order the live graph produces them.
     """
     from ftc_control.bags.writer import BagWriter
-    from ftc_control.nodes.joint_state import JointStateEncoder, encode_clock
+    from ftc_control.messages.joint_state import JointStateEncoder, encode_clock
 
     joints = result.joints
     pub_vel = bool(scenario.params["plant_simulator"]["publish_velocity"])

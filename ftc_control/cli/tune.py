@@ -10,8 +10,8 @@ from typing import Any, Sequence, TextIO
 import numpy as np
 import yaml
 
-from ftc_control.core.scenario import (apply_overrides, parse_scenario, read_params_file)
-from ftc_control.core.tune import Bounds, Design, Options, bounds_from_scenario, \
+from ftc_control.core.simulation.scenario import (apply_overrides, parse_scenario, read_params_file)
+from ftc_control.core.tuning.gains import Bounds, Design, Options, bounds_from_scenario, \
     check_in_simulation, tune, \
     tuned_document
 from ftc_control.errors import FtcParameterError

@@ -123,7 +123,7 @@ def run(args: argparse.Namespace) -> int:
     """Run ``ftc tune-observer``."""
     from ftc_control.cli.observe import csv_columns
     from ftc_control.cli.progress import Progress
-    from ftc_control.core import scenario as S
+    from ftc_control.core.simulation import scenario as S
     from ftc_control.offline_observation import load_observer_settings
     from ftc_control.offline_observation.tuning import (tally_lines, tune_file,
                                                         write_tuned_params)

@@ -33,7 +33,7 @@ import rclpy
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 
-from ftc_control.bags import qos as bagqos
+from ftc_control.nodes import bag_qos
 from ftc_control.bags.reader import BagReader, BagWarning
 from ftc_control.errors import FtcBagError, FtcError, FtcParameterError
 from ftc_control.nodes.bag_recorder import message_class
@@ -198,7 +198,7 @@ class BagPlayer(Node):
                                           f"'{options.bag}': {exc}")
                 continue
             name = remaps.get(t.topic, t.topic)
-            qos = bagqos.adapted_profile(t.qos, depth=DEPTH)
+            qos = bag_qos.adapted_profile(t.qos, depth=DEPTH)
             self.publishers_by_topic[t.topic] = self.create_publisher(cls, name, qos)
         self.clock_pub = None
         if options.clock:

@@ -34,12 +34,12 @@ from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.node import Node
 from rclpy.utilities import remove_ros_args
 
-from ftc_control.bags import qos as bagqos
+from ftc_control.nodes import bag_qos
 from ftc_control.bags.gaps import GapTracker
 from ftc_control.bags.writer import BagWriter
 from ftc_control.errors import FtcBagError, FtcParameterError
 from ftc_control.nodes.common import Throttle
-from ftc_control.nodes.joint_state import peek_stamp
+from ftc_control.messages.joint_state import peek_stamp
 
 #: History depth of the recording subscriptions (messages buffered per topic).
 DEPTH = 10000
@@ -237,7 +237,7 @@ class BagRecorder(Node):
         except FtcBagError as exc:
             self._skip(topic, str(exc))
             return
-        offered = [bagqos.from_rclpy(i.qos_profile) for i in infos]
+        offered = [bag_qos.from_rclpy(i.qos_profile) for i in infos]
         hashes = {type_hash_text(getattr(i, "topic_type_hash", None)) for i in infos}
         hash_ = hashes.pop() if len(hashes) == 1 else None
         if not hash_:
@@ -254,7 +254,7 @@ class BagRecorder(Node):
         events = SubscriptionEventCallbacks(
             message_lost=lambda info, topic=topic: self._on_lost(topic, info))
         sub = self.create_subscription(cls, topic, self._make_callback(topic, cls, holder),
-                                       bagqos.adapted_profile(offered, depth=DEPTH), raw=True,
+                                       bag_qos.adapted_profile(offered, depth=DEPTH), raw=True,
                                        event_callbacks=events)
         holder.append(sub)
         self.get_logger().info(f"subscribed to '{topic}' ({msgtype})")

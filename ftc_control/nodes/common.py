@@ -18,11 +18,11 @@ from rclpy.node import Node
 from rclpy.qos import (HistoryPolicy, QoSProfile, ReliabilityPolicy, DurabilityPolicy,
                        qos_profile_sensor_data)
 
-from ftc_control.core.scenario import validate_node
+from ftc_control.core.simulation.scenario import validate_node
 from ftc_control.core.spec import ParamSpec
 from ftc_control.errors import FtcInputError
 from ftc_control.nodes.tuning import request_cpu_latency, set_realtime_priority
-from ftc_control.nodes.joint_state import JointSelector, JointStateArrays, decode_joint_state
+from ftc_control.messages.joint_state import JointSelector, JointStateArrays, decode_joint_state
 from ftc_control.nodes.params import ParameterBinding, declare_table
 
 #: Lockstep subscriptions: reliable, volatile, and deep enough that nothing is dropped. With
@@ -147,7 +147,7 @@ def decode_positions(data: bytes, selector: JointSelector, *, need_velocity: boo
 def bind_parameters(node: Node, name: str, build: Callable[[dict[str, Any]], Any],
                     apply: Callable[[Any], None] | None = None, *,
                     cli_args: Sequence[str] | None = None) -> ParameterBinding:
-    """Declare the node's table of :mod:`ftc_control.core.scenario`; validate whole sets.
+    """Declare the node's table of :mod:`ftc_control.core.simulation.scenario`; validate whole sets.
 
     ``build(checked_values) -> object`` turns a checked set into what the node works with; a
     live change is validated (table, then ``build``) before anything is applied. A relative
@@ -155,7 +155,7 @@ def bind_parameters(node: Node, name: str, build: Callable[[dict[str, Any]], Any
     ``cli_args`` and the process's arguments), then the working directory; with a URDF model
     the defaults of ``joints``, ``max_effort`` and friction come from the URDF.
     """
-    from ftc_control.core.scenario import TABLES, urdf_defaults
+    from ftc_control.core.simulation.scenario import TABLES, urdf_defaults
 
     dirs = params_file_dirs(list(sys.argv) + list(cli_args or []))
 
@@ -173,7 +173,7 @@ def bind_parameters(node: Node, name: str, build: Callable[[dict[str, Any]], Any
     given = {k: getattr(v, "value", v) for k, v in overrides.items()
              if k in ("urdf_path", "robot_description", "joints")}
     if isinstance(given.get("urdf_path"), str) and given["urdf_path"]:
-        from ftc_control.core.urdf import resolve_urdf_path
+        from ftc_control.core.dynamics.urdf import resolve_urdf_path
         given["urdf_path"] = str(resolve_urdf_path(given["urdf_path"], dirs))
     if "joints" in given and not isinstance(given["joints"], list):
         given["joints"] = list(given["joints"])

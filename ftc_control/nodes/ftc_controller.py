@@ -2,7 +2,7 @@
 
 Subscribes to ``/joint_states`` and, when ``velocity_source`` is ``observer``, to
 ``/velocity_observer/joint_states``; pairs the measurement and the estimate of the same stamp,
-computes the torque with :class:`ftc_control.core.control.Controller`, and publishes
+computes the torque with :class:`ftc_control.core.control.laws.Controller`, and publishes
 
 * ``/ftc_controller/torque`` (JointState, torques in ``effort``, stamp of the measurement),
 * ``/ftc_controller/reference`` (q_d in ``position``, q̇_d in ``velocity``, same stamp),
@@ -27,13 +27,13 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
-from ftc_control.core.control import Controller
-from ftc_control.core.scenario import build_node_objects
-from ftc_control.core.simulate import stamp_seconds
+from ftc_control.core.control.laws import Controller
+from ftc_control.core.simulation.scenario import build_node_objects
+from ftc_control.core.simulation.closed_loop import stamp_seconds
 from ftc_control.errors import FtcInputError
 from ftc_control.nodes.common import (PUBLISH, Throttle, all_finite, bind_parameters,
                                       decode_positions, finite_or_zero, loop_input_qos)
-from ftc_control.nodes.joint_state import (JointSelector, JointStateEncoder, decode_joint_state,
+from ftc_control.messages.joint_state import (JointSelector, JointStateEncoder, decode_joint_state,
                                            encode_float64_multi_array)
 from ftc_control.nodes.runtime import STOP_DEADLINE, run_node
 
@@ -58,7 +58,7 @@ class Law:
 
 
 class FtcControllerNode(Node):
-    """The controller node; the control law is :class:`ftc_control.core.control.Controller`."""
+    """The controller node; the control law is :class:`ftc_control.core.control.laws.Controller`."""
 
     def __init__(self, *, context: Context | None = None, cli_args: Sequence[str] | None = None
                  ) -> None:

@@ -24,7 +24,7 @@ realtime
     measured loop latency acts on the plant as it would on hardware. A command older than
     ``command_timeout`` is replaced by a safe stop (``timeout_behavior``: hold the position
     where the commands stopped, brake to rest, or zero torque; see
-    :func:`ftc_control.core.simulate.safe_stop_torque`), said once per outage; the newest
+    :func:`ftc_control.core.simulation.closed_loop.safe_stop_torque`), said once per outage; the newest
     command takes over again when commands come back. Loop latency statistics are
     published on ``/plant/loop_latency`` (std_msgs/Float64MultiArray: p50 s, p99 s, share of
     late periods, count) once a second and logged at exit.
@@ -48,12 +48,13 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
-from ftc_control.core.scenario import wait_for_nodes
-from ftc_control.core.simulate import Plant, PlantState, safe_stop_torque, stamp_seconds
+from ftc_control.core.simulation.scenario import wait_for_nodes
+from ftc_control.core.simulation.closed_loop import (Plant, PlantState, safe_stop_torque,
+                                                     stamp_seconds)
 from ftc_control.errors import FtcInputError
 from ftc_control.nodes.common import (PUBLISH, Throttle, all_finite, bind_parameters,
                                       loop_input_qos)
-from ftc_control.nodes.joint_state import (JointSelector, JointStateEncoder, decode_joint_state,
+from ftc_control.messages.joint_state import (JointSelector, JointStateEncoder, decode_joint_state,
                                            encode_clock, encode_float64_multi_array)
 from ftc_control.nodes.runtime import STOP_DEADLINE, run_node
 
@@ -63,7 +64,7 @@ SETTLE = 0.1
 
 
 class PlantSimulator(Node):
-    """The plant node; the numerics are :class:`ftc_control.core.simulate.Plant`."""
+    """The plant node; the numerics are :class:`ftc_control.core.simulation.closed_loop.Plant`."""
 
     def __init__(self, *, context: Context | None = None, cli_args: Sequence[str] | None = None
                  ) -> None:

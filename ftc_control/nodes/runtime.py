@@ -150,7 +150,7 @@ class FastSpinner(Executor):
             The ROS message class (for type support and discovery only).
         callback : callable(bytes)
             Receives the CDR bytes, encapsulation header included (decode with
-            :mod:`ftc_control.nodes.joint_state`).
+            :mod:`ftc_control.messages.joint_state`).
         qos : QoSProfile or int
             QoS profile or history depth.
         node : Node, optional

@@ -12,16 +12,16 @@ finite_time
 sliding_mode
     (43), likewise.
 model_free
-    F̂ = 0 for any robot, any number of joints: :mod:`ftc_control.core.differentiator`.
+    F̂ = 0 for any robot, any number of joints: :mod:`ftc_control.core.observers.differentiator`.
 kalman
-    A Kalman filter per joint (:mod:`ftc_control.core.kalman`); with ``kalman.model_input``
+    A Kalman filter per joint (:mod:`ftc_control.core.observers.kalman`); with ``kalman.model_input``
     the same F̂ = U as (27)/(43) is its input, from the same torque path.
 
 The torque reaches the observer in one place, :meth:`VelocityObserverNode._set_input`
 (F̂ = U = M0(q)^-1 (τ - h0(q, p̂2)) from the nominal model); which observers take it is
 :attr:`Estimator.uses_torque`.
 
-Time base (:mod:`ftc_control.core.timebase`): the step is taken from header stamps (receive
+Time base (:mod:`ftc_control.core.observers.timebase`): the step is taken from header stamps (receive
 time when a stamp is zero), or, for a host-stamped source, from the recovered tick clock
 (``clock_recovery``). A repeat of the last sample (same stamp, same positions) re-sends the
 last estimate (the lockstep plant re-sends sample 0 until it is answered; in realtime mode
@@ -47,15 +47,15 @@ from rclpy.context import Context
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
-from ftc_control.core import differentiator as dif
-from ftc_control.core import timebase as tb
-from ftc_control.core.kalman import KalmanObserver
-from ftc_control.core.observe import VelocityObserver, commanded_acceleration
-from ftc_control.core.scenario import build_node_objects
+from ftc_control.core.observers import differentiator as dif
+from ftc_control.core.observers import timebase as tb
+from ftc_control.core.observers.kalman import KalmanObserver
+from ftc_control.core.observers.model_based import VelocityObserver, commanded_acceleration
+from ftc_control.core.simulation.scenario import build_node_objects
 from ftc_control.errors import FtcInputError
 from ftc_control.nodes.common import (PUBLISH, Throttle, all_finite, bind_parameters,
                                       input_qos)
-from ftc_control.nodes.joint_state import (JointSelector, JointStateEncoder, decode_joint_state,
+from ftc_control.messages.joint_state import (JointSelector, JointStateEncoder, decode_joint_state,
                                            peek_stamp)
 from ftc_control.nodes.runtime import STOP_DEADLINE, run_node
 

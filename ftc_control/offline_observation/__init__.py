@@ -3,9 +3,10 @@
 The computation behind ``ftc observe``, in four steps, one module each:
 
 ==============  ===========================================================================
-read            :mod:`.log` (:class:`JointLog`, :func:`read_log`), from :mod:`.bag_input`
-                (rosbag2 bags) or :mod:`.csv_input` (CSV logs): positions, and measured
-                velocities, efforts and torque commands where the log has them
+read            :mod:`.read` (:func:`read_log`): a :class:`JointLog` (:mod:`.log`) from
+                :mod:`.bag_input` (rosbag2 bags) or :mod:`.csv_input` (CSV logs):
+                positions, and measured velocities, efforts and torque commands where
+                the log has them
 estimate        :mod:`.estimate`: the params file's ``velocity_observer`` section
                 (:class:`ObserverSettings`), the time base, then one estimator per
                 ``observer_type`` (:data:`ESTIMATORS`; :func:`register_estimator` adds one)
@@ -27,7 +28,8 @@ from ftc_control.offline_observation.estimate import (ESTIMATORS, Estimates, Est
                                                       observe, plan_summary,
                                                       register_estimator,
                                                       settings_from_values)
-from ftc_control.offline_observation.log import JointLog, is_bag, read_log
+from ftc_control.offline_observation.log import JointLog
+from ftc_control.offline_observation.read import is_bag, read_log
 from ftc_control.offline_observation.pipeline import Outcome, observe_file
 
 __all__ = [

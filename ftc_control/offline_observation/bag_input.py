@@ -3,7 +3,7 @@
 Messages are decoded in vectorized batches: messages of one layout (same length,
 names and frame id, which is what every driver sends) are stacked into one byte
 matrix and their stamps and arrays are read as columns; other messages go through
-:func:`ftc_control.nodes.joint_state.decode_joint_state` one by one.
+:func:`ftc_control.messages.joint_state.decode_joint_state` one by one.
 """
 from __future__ import annotations
 
@@ -65,7 +65,7 @@ def decode_joint_states(datas: Sequence[bytes], joints: Sequence[str],
         A malformed message, or one that lacks a wanted joint (the message lists the
         names it has).
     """
-    from ftc_control.nodes.joint_state import JointSelector, decode_joint_state
+    from ftc_control.messages.joint_state import JointSelector, decode_joint_state
 
     sel = JointSelector(joints)
     n = len(sel.wanted)

@@ -44,7 +44,7 @@ class BatchEncoder:
     """
 
     def __init__(self, names: Sequence[str], with_velocity: bool) -> None:
-        from ftc_control.nodes.joint_state import JointStateEncoder, decode_joint_state
+        from ftc_control.messages.joint_state import JointStateEncoder, decode_joint_state
 
         n = len(names)
         tmpl = JointStateEncoder(names).encode(0, np.zeros(n),

@@ -260,7 +260,7 @@ def read_csv(path: str | Path, joints: Sequence[str],
     FtcParameterError
         Bad column lists or names (``name`` is the :class:`CsvColumns` field).
     """
-    from ftc_control.nodes.joint_state import JointSelector
+    from ftc_control.messages.joint_state import JointSelector
 
     c = CsvColumns() if columns is None else columns
     p = Path(path)

@@ -1,7 +1,7 @@
 """The estimator step of offline observation: accepted samples in, estimates out.
 
 The params file is turned into an :class:`ObserverSettings`; :func:`observe` runs
-the time base (:mod:`ftc_control.core.timebase`) over the instants and positions
+the time base (:mod:`ftc_control.core.observers.timebase`) over the instants and positions
 of a whole log, hands the accepted samples (:class:`Samples`) to one estimator,
 and checks what comes back. The decisions and the numbers are those the live
 ``velocity_observer`` node makes sample by sample.
@@ -19,29 +19,29 @@ when one is added: reading, the time base, the output bag and ``ftc observe``
 stay as they are.
 
 ``observer_type: model_free``
-    The model-free observer of :mod:`ftc_control.core.differentiator`: the paper's
+    The model-free observer of :mod:`ftc_control.core.observers.differentiator`: the paper's
     (27)/(43) with F̂ = 0 (order 1) or Levant's second-order differentiator
     (order 2), implicit discretization on the true steps. It runs in compiled
-    batches (:func:`ftc_control.core.differentiator.run_chunk`).
+    batches (:func:`ftc_control.core.observers.differentiator.run_chunk`).
 ``observer_type: finite_time`` / ``sliding_mode``
-    The model-based observers (27) / (43) of :mod:`ftc_control.core.observe`, with
+    The model-based observers (27) / (43) of :mod:`ftc_control.core.observers.model_based`, with
     F̂ = U = M0(q)^-1 (τ - h0(q, p̂2)) (the paper's (26) when τ comes from (22)/(42)),
     computed from the torque command in effect at each sample
-    (:func:`ftc_control.core.observe.commanded_acceleration`), held over the next
+    (:func:`ftc_control.core.observers.model_based.commanded_acceleration`), held over the next
     step. Without torques F̂ = 0 (the caller is told so).
 ``observer_type: kalman``
-    The per-joint Kalman filter of :mod:`ftc_control.core.kalman`: in compiled batches
-    (:func:`ftc_control.core.kalman.run_chunk`), or, with ``kalman.model_input``, sample
+    The per-joint Kalman filter of :mod:`ftc_control.core.observers.kalman`: in compiled batches
+    (:func:`ftc_control.core.observers.kalman.run_chunk`), or, with ``kalman.model_input``, sample
     by sample with the same F̂ = U input as (27)/(43). It also reports, per joint, the
     steps where its manoeuvre gate acted.
 
 Parameters of ``model_free``
 ----------------------------
-The ``velocity_observer`` table of :mod:`ftc_control.core.scenario` has the
+The ``velocity_observer`` table of :mod:`ftc_control.core.simulation.scenario` has the
 parameters of the model-free observer too (``order``, ``accel_bound``, ``beta3``,
 the wider ranges of ``beta1``/``beta2``, ``l3``). Gains: ``l1``, ``l2`` (and
 ``l3`` at order 2) as given; at order 1 without ``l1``/``l2``, Levant's rule from
-``accel_bound`` (:func:`ftc_control.core.differentiator.gains_for_bound`, see
+``accel_bound`` (:func:`ftc_control.core.observers.differentiator.gains_for_bound`, see
 docs/observer_tuning.md). Exponents not given take the differentiator's defaults
 for the order (super-twisting at order 1).
 """
@@ -53,11 +53,11 @@ from typing import Any, Callable, Mapping, NamedTuple
 
 import numpy as np
 
-from ftc_control.core import differentiator as D
-from ftc_control.core import kalman as KF
-from ftc_control.core import scenario as S
-from ftc_control.core import timebase as T
-from ftc_control.core.observe import (ObserverConfig, VelocityObserver,
+from ftc_control.core.observers import differentiator as D
+from ftc_control.core.observers import kalman as KF
+from ftc_control.core.simulation import scenario as S
+from ftc_control.core.observers import timebase as T
+from ftc_control.core.observers.model_based import (ObserverConfig, VelocityObserver,
                                       commanded_acceleration)
 from ftc_control.errors import FtcInputError, FtcParameterError
 
@@ -424,7 +424,7 @@ def register_estimator(observer_type: str, estimator: Estimator) -> None:
     ----------
     observer_type : str
         A value of the ``observer_type`` parameter (the table of
-        :mod:`ftc_control.core.scenario` must accept it, and
+        :mod:`ftc_control.core.simulation.scenario` must accept it, and
         ``scenario.build_node_objects`` build what the estimator needs).
     estimator : Estimator
     """
@@ -476,7 +476,7 @@ def observe(settings: ObserverSettings, t: Any, q: Any, *, effort: Any = None,
         instants (and, with ``repeated_samples: skip``, repeated positions) are skipped,
         backward jumps and gaps longer than ``max_gap`` reset, host stamps are replaced
         by the recovered clock's instants (``clock_recovery``;
-        :mod:`ftc_control.core.timebase`).
+        :mod:`ftc_control.core.observers.timebase`).
     q : array_like, shape (N, n)
         Measured positions [rad] in the order of ``settings.joints``; rows with a
         non-finite value are skipped.

@@ -1,7 +1,7 @@
 """Offline observation end to end: a log file in, a bag of estimates out.
 
 :func:`observe_file` is what ``ftc observe`` does, without the command line:
-read (:func:`~ftc_control.offline_observation.log.read_log`), estimate
+read (:func:`~ftc_control.offline_observation.read.read_log`), estimate
 (:func:`~ftc_control.offline_observation.estimate.observe`), write
 (:func:`~ftc_control.offline_observation.bag_output.write_estimates`), and say
 what the user should know (:class:`Outcome`). Nothing is ever overwritten: an
@@ -17,14 +17,15 @@ from typing import Callable
 
 import numpy as np
 
-from ftc_control.core import timebase as T
+from ftc_control.core.observers import timebase as T
 from ftc_control.errors import FtcBagError, FtcInputError
 from ftc_control.offline_observation.bag_input import TORQUE_TOPIC
 from ftc_control.offline_observation.bag_output import write_estimates
 from ftc_control.offline_observation.csv_input import CsvColumns
 from ftc_control.offline_observation.estimate import (Estimates, ObserverSettings, observe,
                                                       plan_summary)
-from ftc_control.offline_observation.log import JointLog, is_bag, read_log
+from ftc_control.offline_observation.log import JointLog
+from ftc_control.offline_observation.read import is_bag, read_log
 
 __all__ = ["Outcome", "observe_file"]
 
@@ -115,7 +116,7 @@ def observe_file(source: str | Path, output: str | Path, settings: ObserverSetti
     settings : ObserverSettings
         From :func:`~ftc_control.offline_observation.estimate.load_observer_settings`.
     fmt : {'auto', 'bag', 'csv'}
-        Input kind (see :func:`~ftc_control.offline_observation.log.is_bag`).
+        Input kind (see :func:`~ftc_control.offline_observation.read.is_bag`).
     topic : str
         JointState topic of a bag input.
     csv : CsvColumns, optional

@@ -1,9 +1,9 @@
 """Observer gains from a recorded log's positions: what ``ftc tune-observer`` does.
 
 :func:`tune_file` reads a bag or CSV log like ``ftc observe`` does
-(:func:`~ftc_control.offline_observation.log.read_log`), runs the params file's time
+(:func:`~ftc_control.offline_observation.read.read_log`), runs the params file's time
 base over it (the instants the observer will see: repeated samples skipped, host stamps
-repaired), and tunes from the positions alone (:mod:`ftc_control.core.observer_tuning`): the
+repaired), and tunes from the positions alone (:mod:`ftc_control.core.tuning.observer`): the
 Kalman filter's noise by maximum likelihood and its manoeuvre gate by held-out
 prediction, and the model-free observer's bound from the smoothed motion. No measured
 velocity is read. :func:`tuned_document` and :func:`write_tuned_params` turn the result
@@ -23,13 +23,14 @@ from typing import Any, Callable, Mapping
 import numpy as np
 import yaml
 
-from ftc_control.core import differentiator as D
-from ftc_control.core import timebase as T
-from ftc_control.core import observer_tuning as TU
+from ftc_control.core.observers import differentiator as D
+from ftc_control.core.observers import timebase as T
+from ftc_control.core.tuning import observer as TU
 from ftc_control.errors import FtcInputError, FtcParameterError
 from ftc_control.offline_observation.estimate import (NODE, ObserverSettings,
                                                       load_observer_settings)
-from ftc_control.offline_observation.log import JointLog, read_log
+from ftc_control.offline_observation.log import JointLog
+from ftc_control.offline_observation.read import read_log
 
 __all__ = ["TuneOutcome", "tune_file", "tuned_document", "write_tuned_params"]
 
@@ -101,7 +102,7 @@ def tune_file(source: str | Path, settings: ObserverSettings, *, fmt: str = "aut
     settings : ObserverSettings
         The params file's observer (its joints, time base and model-free order are used).
     fmt, topic, csv
-        Input options (see :func:`~ftc_control.offline_observation.log.read_log`).
+        Input options (see :func:`~ftc_control.offline_observation.read.read_log`).
     model : {"constant_acceleration", "constant_jerk"}
         The Kalman filter's model.
     maneuver_gate : float, optional

@@ -6,8 +6,9 @@ from typing import Any
 
 import numpy as np
 
-from ftc_control.core.metrics import DEFAULT_SETTLING_TOL, DEFAULT_TRANSIENT, compute_metrics
-from ftc_control.core.simulate import SimResult
+from ftc_control.core.simulation.metrics import (DEFAULT_SETTLING_TOL, DEFAULT_TRANSIENT,
+                                                 compute_metrics)
+from ftc_control.core.simulation.closed_loop import SimResult
 
 
 @dataclass(eq=False)
@@ -55,7 +56,7 @@ class RunData:
 
     def metrics(self, *, transient: float = DEFAULT_TRANSIENT,
                 settling_tol: float = DEFAULT_SETTLING_TOL) -> dict[str, Any]:
-        """:func:`ftc_control.core.metrics.compute_metrics` of this run."""
+        """:func:`ftc_control.core.simulation.metrics.compute_metrics` of this run."""
         ok = self.estimated
         m = compute_metrics(self.t, self.q, self.qd, self.tau, self.joints,
                             v=self.v[ok] if ok.all() else None,

@@ -20,7 +20,7 @@ import numpy as np
 
 from ftc_control.bags.reader import BagReader
 from ftc_control.errors import FtcBagError
-from ftc_control.nodes.joint_state import decode_joint_state
+from ftc_control.messages.joint_state import decode_joint_state
 from ftc_control.report.data import RunData
 
 GT = "/plant/ground_truth"

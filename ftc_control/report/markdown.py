@@ -12,10 +12,10 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
-from ftc_control.core.scenario import (ScenarioFile, apply_overrides, config_dir, load_scenario,
-                                       parse_scenario)
-from ftc_control.core.metrics import LATE_SHARE_LIMIT
-from ftc_control.core.simulate import simulate
+from ftc_control.core.simulation.scenario import (ScenarioFile, apply_overrides, config_dir,
+                                                  load_scenario, parse_scenario)
+from ftc_control.core.simulation.metrics import LATE_SHARE_LIMIT
+from ftc_control.core.simulation.closed_loop import simulate
 from ftc_control.report.data import RunData
 from ftc_control.report.figures import (comparison_figures, implicit_figure, run_figures,
                                         title_of)

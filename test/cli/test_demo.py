@@ -118,8 +118,8 @@ def test_single_scenario_demo_uses_the_contract_topics(tmp_path: Path, ros_env: 
     for topic, msgtype in CONTRACT.items():
         assert types.get(topic) == msgtype
     # the live graph in lockstep is the offline simulation
-    from ftc_control.core.scenario import load_scenario_with, scenario_path
-    from ftc_control.core.simulate import simulate
+    from ftc_control.core.simulation.scenario import load_scenario_with, scenario_path
+    from ftc_control.core.simulation.closed_loop import simulate
     ref = simulate(load_scenario_with(scenario_path("oftc2")), 0.6)
     q = np.array([m.position for m in sorted(msgs["/plant/ground_truth"],
                                              key=lambda m: (m.header.stamp.sec, m.header.stamp.nanosec))])

@@ -1,7 +1,7 @@
 """``ftc observe``: CSV and bag inputs end to end, output read back with rosbags.
 
 The output bags are decoded with the ``rosbags`` library (an independent reader and CDR
-decoder); the estimates are compared with :func:`ftc_control.core.differentiator.run`
+decoder); the estimates are compared with :func:`ftc_control.core.observers.differentiator.run`
 on data assembled by the test itself (columns by name, stamps by hand).
 """
 from __future__ import annotations
@@ -15,11 +15,11 @@ from rosbags.typesys import Stores, get_typestore
 
 from ftc_control.bags.writer import BagWriter, OfflineBagWriter
 from ftc_control.cli.main import build_parser, main
-from ftc_control.core import baselines
-from ftc_control.core import differentiator as D
+from ftc_control.core.observers import baselines
+from ftc_control.core.observers import differentiator as D
 from ftc_control.errors import FtcBagError, FtcInputError, FtcParameterError
 from ftc_control.offline_observation import load_csv
-from ftc_control.nodes.joint_state import JointStateEncoder
+from ftc_control.messages.joint_state import JointStateEncoder
 
 ROOT = Path(__file__).resolve().parents[2]
 UR_PARAMS = ROOT / "config" / "ur10e_observer.yaml"
@@ -182,7 +182,7 @@ def test_bag_nine_joints_shuffled_match_by_name(tmp_path, zero_stamps, capsys):
 
 def test_bag_without_velocity_and_with_a_backwards_jump(tmp_path, capsys):
     """No measured velocity: the copy has none; a stamp going back resets (a warning)."""
-    from ftc_control.nodes.joint_state import JointStateEncoder
+    from ftc_control.messages.joint_state import JointStateEncoder
 
     bag = tmp_path / "in"
     enc = JointStateEncoder(ARM)
@@ -351,8 +351,8 @@ def test_model_based_observer_over_a_sim_bag_reproduces_the_live_estimate(tmp_pa
     """oftc1 (observer (27) with F̂ from the torques): the offline run over the bag of
     ``ftc sim`` gives the observer's own online estimates."""
     from ftc_control.cli.sim import write_sim_bag
-    from ftc_control.core.scenario import load_scenario
-    from ftc_control.core.simulate import simulate
+    from ftc_control.core.simulation.scenario import load_scenario
+    from ftc_control.core.simulation.closed_loop import simulate
 
     params = ROOT / "config" / "oftc1.yaml"
     sc = load_scenario(params)

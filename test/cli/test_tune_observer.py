@@ -19,7 +19,7 @@ from rosbags.rosbag2 import Reader
 from rosbags.typesys import Stores, get_typestore
 
 from ftc_control.cli.main import build_parser, main
-from ftc_control.core.observer_tuning import tune_kalman
+from ftc_control.core.tuning.observer import tune_kalman
 from ftc_control.errors import FtcInputError, FtcParameterError
 from ftc_control.offline_observation import load_observer_settings
 from ftc_testing.host_stamps import host_log

@@ -10,10 +10,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from ftc_control.core.control import Controller, ControllerConfig, ftc_accel_implicit
+from ftc_control.core.control.laws import Controller, ControllerConfig, ftc_accel_implicit
 from ftc_control.core.implicit import sig_sgn_inclusion
-from ftc_control.core.scenario import load_scenario, scenario_path
-from ftc_control.core.simulate import simulate
+from ftc_control.core.simulation.scenario import load_scenario, scenario_path
+from ftc_control.core.simulation.closed_loop import simulate
 from ftc_control.errors import FtcParameterError
 
 K1, K2, ALPHA = 5.0, 5.0, 0.8
@@ -221,7 +221,7 @@ def test_bad_implicit_parameters_are_named(kwargs: dict, name: str) -> None:
 
 def test_scenario_rows_reach_the_controller_and_the_observer() -> None:
     sc = load_scenario(scenario_path("oftc1_implicit"))
-    from ftc_control.core.scenario import build_node_objects
+    from ftc_control.core.simulation.scenario import build_node_objects
     cfg = build_node_objects("ftc_controller", sc.params["ftc_controller"])["controller"]
     assert cfg.implicit and cfg.period == pytest.approx(1e-3)
     assert cfg.inertia_ratio == sc.params["ftc_controller"]["implicit.inertia_ratio"]

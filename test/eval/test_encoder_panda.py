@@ -17,11 +17,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from ftc_control.core import differentiator as D
-from ftc_control.core.observe import VelocityObserver, commanded_acceleration
-from ftc_control.core.scenario import (build_node_objects, config_dir, load_scenario_with,
-                                       node_section, read_params_file, validate_node)
-from ftc_control.core.simulate import simulate
+from ftc_control.core.observers import differentiator as D
+from ftc_control.core.observers.model_based import VelocityObserver, commanded_acceleration
+from ftc_control.core.simulation.scenario import (build_node_objects, config_dir,
+                                                  load_scenario_with, node_section,
+                                                  read_params_file, validate_node)
+from ftc_control.core.simulation.closed_loop import simulate
 
 pytest.importorskip("pinocchio")
 

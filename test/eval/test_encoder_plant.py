@@ -10,9 +10,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from ftc_control.core import differentiator as D
-from ftc_control.core.scenario import load_scenario_with, scenario_path
-from ftc_control.core.simulate import simulate
+from ftc_control.core.observers import differentiator as D
+from ftc_control.core.simulation.scenario import load_scenario_with, scenario_path
+from ftc_control.core.simulation.closed_loop import simulate
 
 CONVERGED_AFTER = 1.0   # s
 ENCODER = ["plant_simulator:sensor.counts_per_revolution=65536",

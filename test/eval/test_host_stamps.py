@@ -20,11 +20,13 @@ import math
 import numpy as np
 import pytest
 
-from ftc_control.core import baselines, differentiator as D, kalman as K
-from ftc_control.core import observer_tuning as TU
-from ftc_control.core import timebase as T
-from ftc_control.core.scenario import load_scenario_with, scenario_path
-from ftc_control.core.simulate import simulate
+from ftc_control.core.observers import baselines
+from ftc_control.core.observers import differentiator as D
+from ftc_control.core.observers import kalman as K
+from ftc_control.core.tuning import observer as TU
+from ftc_control.core.observers import timebase as T
+from ftc_control.core.simulation.scenario import load_scenario_with, scenario_path
+from ftc_control.core.simulation.closed_loop import simulate
 from ftc_control.offline_observation import settings_from_values
 from ftc_testing.host_stamps import host_log
 

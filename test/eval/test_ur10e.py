@@ -21,7 +21,9 @@ import numpy as np
 import pytest
 import yaml
 
-from ftc_control.core import baselines, differentiator as D, timebase as T
+from ftc_control.core.observers import baselines
+from ftc_control.core.observers import differentiator as D
+from ftc_control.core.observers import timebase as T
 from ftc_control.offline_observation import CsvColumns, load_csv, load_observer_settings, observe
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -93,7 +95,7 @@ def test_no_joint_worse_than_1p1_backward_difference(name):
 @pytest.fixture(scope="module")
 def tuned(tmp_path_factory):
     """``ftc tune-observer``'s work on the tuning file, positions only, written to a file."""
-    from ftc_control.core.scenario import read_params_file
+    from ftc_control.core.simulation.scenario import read_params_file
     from ftc_control.offline_observation.tuning import tune_file, write_tuned_params
 
     path = _path(TUNING)

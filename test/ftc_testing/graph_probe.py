@@ -12,7 +12,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
-from ftc_control.nodes.joint_state import decode_joint_state
+from ftc_control.messages.joint_state import decode_joint_state
 from ftc_control.nodes.runtime import FastSpinner
 
 QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10000,

@@ -3,7 +3,7 @@
 The source samples on an exact tick; each sample reaches the host after a random delay
 and is stamped with the host's clock then. Some ticks never arrive, and the host writes
 some rows twice (the latest sample again, under a new stamp). This is what the clock
-recovery of ``ftc_control.core.timebase`` must undo.
+recovery of ``ftc_control.core.observers.timebase`` must undo.
 """
 from __future__ import annotations
 

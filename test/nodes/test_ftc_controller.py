@@ -25,10 +25,10 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
-from ftc_control.core.control import Controller
-from ftc_control.core.scenario import build_node_objects, validate_node
+from ftc_control.core.control.laws import Controller
+from ftc_control.core.simulation.scenario import build_node_objects, validate_node
 from ftc_control.core.spec import flatten
-from ftc_control.core.simulate import stamp_seconds
+from ftc_control.core.simulation.closed_loop import stamp_seconds
 from ftc_testing.node_harness import NodeRig, joint_state, module_rig, stamp_of
 
 pytestmark = pytest.mark.slow

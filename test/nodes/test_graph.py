@@ -10,9 +10,9 @@ import pytest
 import yaml
 
 from ftc_control.cli.launch import Graph
-from ftc_control.core.metrics import LATE_SHARE_LIMIT
-from ftc_control.core.scenario import load_scenario_with, scenario_path
-from ftc_control.core.simulate import simulate
+from ftc_control.core.simulation.metrics import LATE_SHARE_LIMIT
+from ftc_control.core.simulation.scenario import load_scenario_with, scenario_path
+from ftc_control.core.simulation.closed_loop import simulate
 
 from ftc_testing.graph_probe import Probe
 

@@ -15,8 +15,8 @@ import numpy as np
 import pytest
 
 from ftc_control.cli.launch import Graph
-from ftc_control.core.scenario import load_scenario_with, scenario_path
-from ftc_control.core.simulate import simulate
+from ftc_control.core.simulation.scenario import load_scenario_with, scenario_path
+from ftc_control.core.simulation.closed_loop import simulate
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "tools"))
 from hosts import Hosts, can_make_hosts, host_env, namespaces  # noqa: E402

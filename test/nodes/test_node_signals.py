@@ -19,7 +19,7 @@ import pytest
 import yaml
 
 from ftc_testing.domains import claim_domain_id
-from ftc_control.core.scenario import config_dir
+from ftc_control.core.simulation.scenario import config_dir
 from ftc_testing.node_harness import node_command, node_env
 
 pytestmark = pytest.mark.slow

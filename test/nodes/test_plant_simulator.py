@@ -3,7 +3,7 @@
 Lockstep (module process): the plant (holding its first sample until the test's peer has
 subscribed, ``wait_for_nodes``) publishes sample k and steps only when a torque stamped k
 arrives, so every torque message the test sends either moves the plant exactly one step or is
-ignored. The test keeps its own :class:`ftc_control.core.simulate.Plant` beside it and checks
+ignored. The test keeps its own :class:`ftc_control.core.simulation.closed_loop.Plant` beside it and checks
 each ground-truth sample against it: a bad torque that was used, or efforts matched by index
 instead of by name, would show as a wrong step.
 
@@ -24,8 +24,8 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
-from ftc_control.core.scenario import validate_node
-from ftc_control.core.simulate import Plant, PlantState
+from ftc_control.core.simulation.scenario import validate_node
+from ftc_control.core.simulation.closed_loop import Plant, PlantState
 from ftc_control.core.spec import flatten
 from ftc_testing.node_harness import THROTTLE_S, NodeRig, joint_state, module_rig, stamp_of
 
@@ -201,7 +201,7 @@ def test_realtime_command_timeout_applies_the_safe_stop(ros_domain: int, tmp_pat
     command_timeout, then applies (and reports once) its timeout_behavior: zero torque, or the
     hold / damp torque of the core's safe_stop_torque at each period's state. A torque stamped
     for a sample not published yet is ignored; answers to the current samples are taken again."""
-    from ftc_control.core.simulate import safe_stop_torque
+    from ftc_control.core.simulation.closed_loop import safe_stop_torque
     answer: dict[str, Any] = {"effort": None, "last": None}
     rig: Rig
 

@@ -20,7 +20,7 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 
 from ftc_control.errors import FtcParameterError
-from ftc_control.nodes.joint_state import decode_joint_state, encode_joint_state
+from ftc_control.messages.joint_state import decode_joint_state, encode_joint_state
 from ftc_control.nodes.runtime import FastSpinner, run_node
 
 PROBE = textwrap.dedent("""

@@ -399,8 +399,8 @@ def test_lockstep_torque_before_the_first_sample_is_kept(ros_domain: int, tmp_pa
     """The torque answering sample 0 can reach the observer before sample 0 itself (another
     publisher): it is kept for that sample, and sample 1 is estimated with U from it, as the
     core observer computes it."""
-    from ftc_control.core.observe import VelocityObserver, commanded_acceleration
-    from ftc_control.core.scenario import build_node_objects, validate_node
+    from ftc_control.core.observers.model_based import VelocityObserver, commanded_acceleration
+    from ftc_control.core.simulation.scenario import build_node_objects, validate_node
     from ftc_control.core.spec import flatten
 
     obs = Rig(ros_domain, tmp_path, LOCKSTEP_27, names=JOINTS2, prime=False)
@@ -480,8 +480,8 @@ def test_torques_from_the_effort_field(ros_domain: int, tmp_path: Path) -> None:
     """torque_source effort (a robot that publishes measured joint torques): each sample's
     effort gives U for the next interval, exactly as the core observer computes it; a sample
     without efforts holds the last U, said once. No torque topic is subscribed."""
-    from ftc_control.core.observe import VelocityObserver, commanded_acceleration
-    from ftc_control.core.scenario import build_node_objects, validate_node
+    from ftc_control.core.observers.model_based import VelocityObserver, commanded_acceleration
+    from ftc_control.core.simulation.scenario import build_node_objects, validate_node
     from ftc_control.core.spec import flatten
 
     obs = Rig(ros_domain, tmp_path, EFFORT_27, names=JOINTS2, prime=False)

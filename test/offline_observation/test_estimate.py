@@ -12,8 +12,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from ftc_control.core import differentiator as D
-from ftc_control.core import timebase as T
+from ftc_control.core.observers import differentiator as D
+from ftc_control.core.observers import timebase as T
 from ftc_control.errors import FtcInputError, FtcParameterError
 from ftc_control.offline_observation.estimate import (load_observer_settings, observe,
                                                       plan_summary, settings_from_values)
@@ -69,7 +69,7 @@ def test_order_two_from_the_bound_takes_levant_gains_and_exponents():
 
 def test_the_node_and_the_offline_tool_build_the_same_observer():
     """One code path: ftc observe uses the velocity_observer node's checks and objects."""
-    from ftc_control.core.scenario import build_node_objects, validate_node
+    from ftc_control.core.simulation.scenario import build_node_objects, validate_node
     values = {"observer_type": "model_free", "joints": J3, "l1": [1.0, 2.0, 3.0],
               "l2": [2.0] * 3, "beta1": 0.5, "beta2": 0.0}
     node = build_node_objects("velocity_observer", validate_node("velocity_observer", values))
@@ -201,8 +201,8 @@ def test_wrong_shapes_are_refused():
 
 def test_model_based_reproduces_the_closed_loop_observer():
     """oftc1 offline: the observer (27) fed the recorded q and torques gives the same p̂."""
-    from ftc_control.core.scenario import load_scenario
-    from ftc_control.core.simulate import simulate
+    from ftc_control.core.simulation.scenario import load_scenario
+    from ftc_control.core.simulation.closed_loop import simulate
 
     sc = load_scenario(ROOT / "config" / "oftc1.yaml")
     res = simulate(sc, 0.2)
@@ -274,8 +274,8 @@ def test_efforts_drive_the_model_based_observer_on_a_urdf_robot(tmp_path):
     each sample's effort; a sample without efforts holds the last one, as the node does."""
     pytest.importorskip("pinocchio")
     from ftc_control.cli.main import main as ftc
-    from ftc_control.core.observe import VelocityObserver, commanded_acceleration
-    from ftc_control.core.scenario import config_dir
+    from ftc_control.core.observers.model_based import VelocityObserver, commanded_acceleration
+    from ftc_control.core.simulation.scenario import config_dir
     from ftc_control.offline_observation.bag_input import read_bag
     from ftc_control.offline_observation.estimate import load_observer_settings, observe
 

@@ -5,7 +5,7 @@ import json
 from pathlib import Path
 
 from ftc_control.cli.main import main
-from ftc_control.core.scenario import load_scenario, scenario_path
+from ftc_control.core.simulation.scenario import load_scenario, scenario_path
 from ftc_control.report.markdown import implicit_pairs
 
 

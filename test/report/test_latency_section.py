@@ -5,8 +5,8 @@ from pathlib import Path
 
 import pytest
 
-from ftc_control.core.scenario import load_scenario, scenario_path
-from ftc_control.core.simulate import simulate
+from ftc_control.core.simulation.scenario import load_scenario, scenario_path
+from ftc_control.core.simulation.closed_loop import simulate
 from ftc_control.report.data import RunData
 from ftc_control.report.markdown import write_report
 

@@ -23,8 +23,8 @@ def test_shipped_layouts_are_the_generators(tmp_path):
 
 def _sim_bag_messages(tmp_path: Path) -> dict[str, list]:
     from ftc_control.cli.sim import write_sim_bag
-    from ftc_control.core.scenario import load_scenario
-    from ftc_control.core.simulate import simulate
+    from ftc_control.core.simulation.scenario import load_scenario
+    from ftc_control.core.simulation.closed_loop import simulate
 
     sc = load_scenario(ROOT / "config" / "oftc1.yaml")
     write_sim_bag(simulate(sc, 0.05), sc, tmp_path / "bag")

@@ -6,8 +6,8 @@ from pathlib import Path
 
 import pytest
 
-from ftc_control.core.scenario import config_dir, load_scenario
-from ftc_control.core.simulate import simulate
+from ftc_control.core.simulation.scenario import config_dir, load_scenario
+from ftc_control.core.simulation.closed_loop import simulate
 from ftc_control.report.data import RunData
 from ftc_control.report.markdown import write_report
 

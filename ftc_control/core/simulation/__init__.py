@@ -1,0 +1,1 @@
+"""The closed loop offline, scenarios (params files -> checked sets -> core objects), metrics."""

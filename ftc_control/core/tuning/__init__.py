@@ -1,0 +1,1 @@
+"""Gains: `ftc tune` (the paper's conditions), `ftc tune-observer`, Monte Carlo."""

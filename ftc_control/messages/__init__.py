@@ -1,0 +1,1 @@
+"""ROS messages <-> numpy without rclpy: the CDR codec of the hot topics."""
