@@ -549,13 +549,14 @@ def _running(c: np.ndarray, mean: int, count: int, x: float) -> None:
     c[count] += 1.0
 
 
-@numba.njit(cache=True)
-def _decide(cfg: np.ndarray, c: np.ndarray, ring: np.ndarray, acq: np.ndarray,
-            qs: np.ndarray, t: float, q: np.ndarray, out: np.ndarray) -> None:
-    """Classify and time one sample; updates the state arrays in place.
+# --------------------------------------------------------------------------- one decision
+# _decide runs the cases in order; each case is a kernel of its own below (numba compiles
+# the calls into _decide: the per-sample cost is unchanged, bench/bench_ftc_observe.py).
 
-    out = [action, reason, t_est, dt, ticks, flags, period, max_gap, t_rec]
-    """
+@numba.njit(cache=True)
+def _begin(cfg: np.ndarray, c: np.ndarray, ring: np.ndarray, t: float,
+           out: np.ndarray) -> None:
+    """The outputs every decision starts from: the raw instant, no step, the gap limit."""
     out[2] = t
     out[3] = 0.0
     out[4] = 0.0
@@ -563,41 +564,48 @@ def _decide(cfg: np.ndarray, c: np.ndarray, ring: np.ndarray, acq: np.ndarray,
     out[6] = c[_PER] if c[_LOCKED] > 0.0 else math.nan
     out[7] = _observed_gap(cfg, c, ring)
     out[8] = t
+
+
+@numba.njit(cache=True)
+def _skip(c: np.ndarray, out: np.ndarray, reason: int, keep_instant: bool) -> None:
+    """SKIP for ``reason``; ``keep_instant``: report the last accepted sample's instant."""
+    out[0] = SKIP
+    out[1] = reason
+    if keep_instant:
+        out[2] = c[_T_EST]
+
+
+@numba.njit(cache=True)
+def _nonfinite(t: float, q: np.ndarray) -> bool:
+    """A non-finite position or instant: the sample carries nothing usable."""
     for i in range(q.shape[0]):
         if not math.isfinite(q[i]):
-            out[0] = SKIP
-            out[1] = R_NONFINITE
-            return
-    if not math.isfinite(t):
-        out[0] = SKIP
-        out[1] = R_NONFINITE
-        return
-    clock = int(cfg[3])
-    if c[_HAVE] == 0.0:
-        c[_HAVE] = 1.0
-        c[_T_RAW] = t
-        c[_T_EST] = t
-        c[_RAW_PREV_OK] = 0.0
-        qs[0, :] = q
-        c[_HAVE_Q1] = 1.0
-        c[_HAVE_Q2] = 0.0
-        if clock > 0:
-            _start_acquisition(c, acq, t)
-        out[0] = RESET
-        out[1] = R_FIRST
-        return
+            return True
+    return not math.isfinite(t)
+
+
+@numba.njit(cache=True)
+def _first(c: np.ndarray, acq: np.ndarray, qs: np.ndarray, q: np.ndarray, t: float,
+           clock: int, out: np.ndarray) -> None:
+    """The first sample: the history starts here (and the clock's acquisition)."""
+    c[_HAVE] = 1.0
+    if clock > 0:
+        _start_acquisition(c, acq, t)
+    _restart(c, qs, q, t, out, R_FIRST)
+
+
+@numba.njit(cache=True)
+def _stale(cfg: np.ndarray, c: np.ndarray, qs: np.ndarray, q: np.ndarray, h_raw: float,
+           clock: int) -> int:
+    """R_DUPLICATE or R_REPEAT for a sample without news, else R_OK."""
     ql = qs[0]
     same_q = True
     for i in range(q.shape[0]):
         if q[i] != ql[i]:
             same_q = False
             break
-    h_raw = t - c[_T_RAW]
     if h_raw == 0.0 and same_q:
-        out[0] = SKIP
-        out[1] = R_DUPLICATE
-        out[2] = c[_T_EST]
-        return
+        return R_DUPLICATE
     # auto: a repeat is no news once the clock shows a host's stamps (locked, off their
     # tick); on the source's own exact clock, and until the clock is known, it is a new
     # sample of joints standing still (a robot at rest must still be answered)
@@ -605,11 +613,16 @@ def _decide(cfg: np.ndarray, c: np.ndarray, ring: np.ndarray, acq: np.ndarray,
         c[_USE_REC] > 0.0 or c[_SCALE] > SCALE_FLOOR * c[_PER] * (1.0 + 1e-9))
     if same_q and (cfg[2] == 1.0 or (cfg[2] == 2.0 and host_clock)):
         c[_N_REPEAT] += 1.0
-        out[0] = SKIP
-        out[1] = R_REPEAT
-        out[2] = c[_T_EST]
-        return
-    max_gap = out[7]
+        return R_REPEAT
+    return R_OK
+
+
+@numba.njit(cache=True)
+def _discontinuity(c: np.ndarray, ring: np.ndarray, acq: np.ndarray, qs: np.ndarray,
+                   q: np.ndarray, t: float, h_raw: float, max_gap: float, clock: int,
+                   out: np.ndarray) -> bool:
+    """A gap beyond ``max_gap`` or a jump back: RESET (a repeated stamp with other
+    positions: SKIP). True if the sample was decided here."""
     locked = clock > 0 and c[_LOCKED] > 0.0
     # a stamp that does not increase is host jitter only on a stream already timed by
     # its recovered clock; on stamps taken as they are it is a jump back (or a repeat)
@@ -624,22 +637,23 @@ def _decide(cfg: np.ndarray, c: np.ndarray, ring: np.ndarray, acq: np.ndarray,
             else:
                 _start_acquisition(c, acq, t)
         _restart(c, qs, q, t, out, R_GAP)
-        return
+        return True
     if h_raw < -max_gap or (h_raw <= 0.0 and not jitter_ok):
         if h_raw == 0.0:
-            out[0] = SKIP
-            out[1] = R_SAME_STAMP
-            out[2] = c[_T_EST]
-            return
+            _skip(c, out, R_SAME_STAMP, True)
+            return True
         if clock > 0:
             _start_acquisition(c, acq, t)
         _restart(c, qs, q, t, out, R_BACKWARDS)
-        return
-    # a step: forward, or (clock locked) a stamp that did not increase: host jitter
-    flags = 0
-    if h_raw > 0.0:
-        _push_step(c, ring, h_raw)
-    # raw-instant extrapolation misfit (for the auto choice)
+        return True
+    return False
+
+
+@numba.njit(cache=True)
+def _raw_misfits(c: np.ndarray, qs: np.ndarray, q: np.ndarray,
+                 h_raw: float) -> tuple[float, float]:
+    """Misfits of the linear and quadratic extrapolations on the raw instants (-1: none),
+    for the auto choice."""
     d_raw = -1.0
     d_raw_q = -1.0
     if c[_RAW_PREV_OK] > 0.0 and h_raw > 0.0:
@@ -649,228 +663,306 @@ def _decide(cfg: np.ndarray, c: np.ndarray, ring: np.ndarray, acq: np.ndarray,
             d_raw = _misfit(q, qs, h_raw, h_prev, 0.0, False)
             if h_prev2 > 0.0:
                 d_raw_q = _misfit(q, qs, h_raw, h_prev, h_prev2, True)
-    t_est = t
-    t_rec = t
-    ticks = 0
-    if clock > 0 and not locked:
-        k = int(c[_ACQ_N])
-        acq[k] = t
-        c[_ACQ_N] = k + 1.0
-        if k + 1 == ACQ:
-            if _try_lock(c, acq):
-                flags |= F_RELOCK
-                # on; or auto on stamps that are not on their tick exactly (host stamps,
-                # until the positions say otherwise: true sampling instants)
-                if clock == 1 or c[_SCALE] > SCALE_FLOOR * c[_PER]:
-                    c[_USE_REC] = 1.0
-                c[_PE_REC_N] = 0.0
-                c[_PE_QUAD_N] = 0.0
-                c[_A_N_L] = 0.0
-                c[_A_N_Q] = 0.0
-                c[_A_DWELL] = 0.0
-            else:   # no tick found yet: slide the window by half
-                half = ACQ // 2
-                for i in range(ACQ - half):
-                    acq[i] = acq[i + half]
-                c[_ACQ_N] = float(ACQ - half)
-    elif locked:
-        per = c[_PER]
-        tr = c[_T_REC]
-        s = max(c[_SCALE], SCALE_FLOOR * per)
-        x = (t - tr) / per
-        d_hi = max(1, int(math.floor(x + 3.0 * s / per)))
-        d_lo = max(1, d_hi - (MAX_CANDIDATES - 1))
-        d_prev = c[_D_PREV]
-        have_pos = c[_HAVE_PREV] > 0.0 and d_prev > 0.0
-        # stamps exactly on their tick (a controller's clock) decide alone: the positions
-        # would only mislead (a sudden stop fits a shorter step better)
-        exact = c[_SCALE] <= SCALE_FLOOR * per * (1.0 + 1e-9)
-        use_pos = have_pos and c[_PE_REC_N] >= 4.0 and not exact
-        b_prev = c[_D_PREV2] if c[_HAVE_PREV] > 1.0 else 0.0
-        quad = b_prev > 0.0 and c[_PE_QUAD_N] >= 4.0 and c[_PE_QUAD] < c[_PE_REC]
-        # near a standstill the running misfit shrinks to the encoder's quanta, and a
-        # single quantum would decide the tick: the misfit is floored by the positions'
-        # resolution (the smallest change of a second difference: a multiple of the
-        # quantum that is small even at speed) and by a slow mean of itself
-        floor = 0.0
-        for i in range(q.shape[0]):
-            if qs[3, i] < math.inf:
-                floor += qs[3, i] * qs[3, i]
-        pe = max(c[_PE_QUAD] if quad else c[_PE_REC], c[_PE_SLOW] / SLOW_FLOOR,
-                 RESOLUTION_MISFITS * floor, 1e-300)
-        # a late stamp is a tail event of density p_tail / (TAIL_WIDTH s); an early one
-        # is only the core's (Gaussian) deviation
-        cap = math.log(TAIL_WIDTH / (math.sqrt(2.0 * math.pi) * max(c[_PTAIL], PTAIL_MIN)))
-        d0 = max(1.0, math.floor(c[_MU_D] + 0.5))
-        skip_cost = math.log(1.0 / min(max(c[_P_SKIP], PTAIL_MIN), 0.5))
-        best = math.inf
-        best_d = d_hi
-        best_j = 0
-        best_spacing = d_prev
-        best_mis = 0.0
-        # candidates: this sample d ticks after the last one's true tick, and the phase
-        # off by j ticks: (a) the last step was j ticks too long (j = 1: a delayed stamp
-        # taken for a skipped tick; j = -1: a skipped tick taken for a delay), or (b) the
-        # phase slipped by j ticks earlier on and the last step was right. All seen only
-        # now, all rare (RETRO_COST); the positions tell (a) from (b) by the last spacing
-        for variant in range(5):
-            j = (0, 1, -1, 1, -1)[variant]
-            spacing = d_prev - j if variant < 3 else d_prev
-            if j != 0 and not (have_pos and spacing >= 1.0):
-                continue
-            lo = d_lo if j == 0 else 1
-            hi = d_hi if j == 0 else int(math.floor(x + j + 3.0 * s / per))
-            for d in range(lo, hi + 1):
-                e = t - (tr + (d - j) * per)
-                z = e / s
-                cost = 0.5 * z * z
-                if e > 0.0 and cost > cap:
-                    cost = cap
-                # (a tick per repeated row since the last sample costs nothing: at rest
-                # the rows repeat because the positions do, and time goes on)
-                if d > d0 + c[_N_REPEAT]:
-                    cost += (d - d0 - c[_N_REPEAT]) * skip_cost
-                # a slip of the phase alone changes no step: the positions cannot back it,
-                # so it must cost more than any one late stamp (the cap) could save; nor
-                # can a linear extrapolation back a longer last step (it sees only the
-                # ratio of this step to the last), only the quadratic one
-                cost += abs(j) * (RETRO_COST if variant < 3 and quad else SLIP_COST)
-                mis = 0.0
-                if have_pos:
-                    mis = _misfit(q, qs, float(d), spacing, b_prev, quad)
-                    if use_pos:
-                        cost += 0.5 * mis / pe
-                if cost < best:
-                    best = cost
-                    best_d = d
-                    best_j = j
-                    best_spacing = spacing
-                    best_mis = mis
-        d = best_d
-        dj = d - best_j           # ticks from the last sample's tick as it was taken
-        e = t - (tr + dj * per)
-        # a wider clip while the gains are large (the first ~256 samples of a lock: the
-        # period is still being learned; afterwards close to the median)
-        clip = CLIP if c[_K] >= 256.0 else 1.0 * CLIP
-        ec = min(max(e, -clip * s), clip * s)
-        kk = c[_K] + 1.0
-        alpha = max(ALPHA_MIN, 2.0 * (2.0 * kk - 1.0) / (kk * (kk + 1.0)))
-        beta = max(BETA_MIN, 6.0 / (kk * (kk + 1.0)))
-        c[_K] = kk
-        c[_T_REC] = tr + dj * per + alpha * ec
-        c[_PER] = per + beta * ec / d
-        c[_SCALE] = s + GAIN_RUNNING * (1.2533 * min(abs(e), 3.0 * s) - s)
-        c[_PTAIL] += GAIN_TAIL * ((1.0 if e > 3.0 * s else 0.0) - c[_PTAIL])
-        c[_P_SKIP] += GAIN_TAIL * ((1.0 if d > d0 else 0.0) - c[_P_SKIP])
-        c[_MU_D] += GAIN_RUNNING * (d - c[_MU_D])
-        if have_pos:
-            # running misfits of both extrapolations at the chosen tick (they scale the
-            # positions' cost), and, sample by sample beside those on the raw instants,
-            # the pairs the auto choice compares
-            rec_l = _misfit(q, qs, float(best_d), best_spacing, 0.0, False)
-            _running(c, _PE_REC, _PE_REC_N, rec_l)
-            if c[_PE_REC_N] <= 1.0:
-                c[_PE_SLOW] = rec_l
-            else:
-                c[_PE_SLOW] += GAIN_SLOW * (min(rec_l, 100.0 * c[_PE_SLOW]) - c[_PE_SLOW])
-            rec_q = -1.0
-            if b_prev > 0.0:
-                rec_q = _misfit(q, qs, float(best_d), best_spacing, b_prev, True)
-                _running(c, _PE_QUAD, _PE_QUAD_N, rec_q)
-            if d_raw >= 0.0:
-                _paired(c, _A_RAW_L, _A_REC_L, _A_N_L, d_raw, rec_l)
-            if d_raw_q >= 0.0 and rec_q >= 0.0:
-                _paired(c, _A_RAW_Q, _A_REC_Q, _A_N_Q, d_raw_q, rec_q)
-        if clock == 2 and h_raw > 0.0:
-            # compare like with like: the quadratic extrapolations when there are enough
-            ka = _A_RAW_Q if c[_A_N_Q] >= AUTO_SAMPLES else _A_RAW_L
-            kr = _A_REC_Q if c[_A_N_Q] >= AUTO_SAMPLES else _A_REC_L
-            # (a misfit of a nanoradian is rounding, not a wrong time base)
-            # and not again within AUTO_DWELL samples: a choice must hold a while
-            tiny = AUTO_MIN_MISFIT * q.shape[0]
-            c[_A_DWELL] += 1.0
-            if c[_A_N_L] >= AUTO_SAMPLES and max(c[ka], c[kr]) > tiny \
-                    and c[_A_DWELL] >= AUTO_DWELL:
-                if c[_USE_REC] == 0.0 and SWITCH * c[kr] < c[ka]:
-                    c[_USE_REC] = 1.0
-                    c[_A_DWELL] = 0.0
-                elif c[_USE_REC] > 0.0 and SWITCH * c[ka] < c[kr]:
-                    c[_USE_REC] = 0.0
-                    c[_A_DWELL] = 0.0
-        if h_raw <= 0.0:
-            flags |= F_JITTER
-        if best_j != 0:
-            flags |= F_RETRO
-        ticks = d
-        flags |= F_LOCKED
-        t_rec = c[_T_REC]
-        if c[_USE_REC] > 0.0:
-            # the estimator steps d ticks; a slow pull keeps its instants on the tick
-            # line up to whole ticks (a late correction leaves one: harmless to a step)
-            pred = c[_T_EST] + d * per
-            off = c[_T_REC] - pred
-            off -= per * math.floor(off / per + 0.5)
-            t_est = pred + KAPPA * off
-            flags |= F_REPAIRED
-        # the last sample's increment, corrected when it was one tick too late
-        c[_D_PREV2] = best_spacing if have_pos else 0.0
-        c[_D_PREV] = float(d)
-        c[_HAVE_PREV] = 2.0 if have_pos else 1.0
-        c[_TICKS] += d
-        c[_N_TOTAL] += d
-        kr = int(c[_REFIT_N])
-        if kr < REFIT:
-            acq[ACQ + kr] = t
-            acq[ACQ + REFIT + kr] = c[_N_TOTAL]
-            c[_REFIT_N] = kr + 1.0
-            if kr + 1 == REFIT:
-                _refit(c, acq)
-        # a run of samples off by more than 0.45 tick the same way: the phase slipped
-        # by whole ticks (skipped ticks taken for delays, at rest); put it back, and
-        # start over when that keeps happening (another rate or tick)
-        c[_SLIPS] *= 1.0 - 1.0 / SLIP_WINDOW
-        # (a longer run while the joints move fast enough for the positions to tell
-        # the ticks apart: a few late stamps in a row are delays then)
-        step2 = 0.0
-        if have_pos:
-            for i in range(q.shape[0]):
-                step2 += (ql[i] - qs[1, i]) ** 2
-            step2 /= d_prev * d_prev
-        decisive = use_pos and 0.5 * step2 / pe > DECISIVE
-        run = SLIP_RUN_MOVING if decisive else SLIP_RUN
-        if abs(e) > 0.45 * per:
-            c[_BAD_TOTAL] += 1.0
-            # a run off the same way; the least delayed of its samples says by how
-            # many ticks the phase is off (delays alone rarely keep every one late)
-            if c[_BAD] > 0.0 and (e > 0.0) == (c[_BAD_SUM] > 0.0):
-                c[_BAD] += 1.0
-                if abs(e) < abs(c[_BAD_SUM]):
-                    c[_BAD_SUM] = e
-            else:
-                c[_BAD] = 1.0
+    return d_raw, d_raw_q
+
+
+@numba.njit(cache=True)
+def _acquire(c: np.ndarray, acq: np.ndarray, t: float, clock: int) -> int:
+    """One more raw instant for the acquisition; at ACQ of them, try to lock. Flags."""
+    flags = 0
+    k = int(c[_ACQ_N])
+    acq[k] = t
+    c[_ACQ_N] = k + 1.0
+    if k + 1 == ACQ:
+        if _try_lock(c, acq):
+            flags |= F_RELOCK
+            # on; or auto on stamps that are not on their tick exactly (host stamps,
+            # until the positions say otherwise: true sampling instants)
+            if clock == 1 or c[_SCALE] > SCALE_FLOOR * c[_PER]:
+                c[_USE_REC] = 1.0
+            c[_PE_REC_N] = 0.0
+            c[_PE_QUAD_N] = 0.0
+            c[_A_N_L] = 0.0
+            c[_A_N_Q] = 0.0
+            c[_A_DWELL] = 0.0
+        else:   # no tick found yet: slide the window by half
+            half = ACQ // 2
+            for i in range(ACQ - half):
+                acq[i] = acq[i + half]
+            c[_ACQ_N] = float(ACQ - half)
+    return flags
+
+
+@numba.njit(cache=True)
+def _misfit_scale(c: np.ndarray, qs: np.ndarray, q: np.ndarray, quad: bool) -> float:
+    """The scale of the positions' misfit in the tick cost.
+
+    Near a standstill the running misfit shrinks to the encoder's quanta, and a single
+    quantum would decide the tick: the misfit is floored by the positions' resolution
+    (the smallest change of a second difference: a multiple of the quantum that is small
+    even at speed) and by a slow mean of itself.
+    """
+    floor = 0.0
+    for i in range(q.shape[0]):
+        if qs[3, i] < math.inf:
+            floor += qs[3, i] * qs[3, i]
+    return max(c[_PE_QUAD] if quad else c[_PE_REC], c[_PE_SLOW] / SLOW_FLOOR,
+               RESOLUTION_MISFITS * floor, 1e-300)
+
+
+@numba.njit(cache=True)
+def _best_tick(c: np.ndarray, qs: np.ndarray, q: np.ndarray, t: float, per: float,
+               s: float, x: float, d_prev: float, have_pos: bool, use_pos: bool,
+               b_prev: float, quad: bool, pe: float) -> tuple[int, int, float]:
+    """The tick increment of this sample: the candidate of least robust cost.
+
+    Returns ``(d, j, spacing)``: ``d`` ticks after the last sample's true tick, the last
+    step ``j`` ticks off, and the last spacing that goes with it.
+    """
+    tr = c[_T_REC]
+    d_hi = max(1, int(math.floor(x + 3.0 * s / per)))
+    d_lo = max(1, d_hi - (MAX_CANDIDATES - 1))
+    # a late stamp is a tail event of density p_tail / (TAIL_WIDTH s); an early one
+    # is only the core's (Gaussian) deviation
+    cap = math.log(TAIL_WIDTH / (math.sqrt(2.0 * math.pi) * max(c[_PTAIL], PTAIL_MIN)))
+    d0 = max(1.0, math.floor(c[_MU_D] + 0.5))
+    skip_cost = math.log(1.0 / min(max(c[_P_SKIP], PTAIL_MIN), 0.5))
+    best = math.inf
+    best_d = d_hi
+    best_j = 0
+    best_spacing = d_prev
+    # candidates: this sample d ticks after the last one's true tick, and the phase
+    # off by j ticks: (a) the last step was j ticks too long (j = 1: a delayed stamp
+    # taken for a skipped tick; j = -1: a skipped tick taken for a delay), or (b) the
+    # phase slipped by j ticks earlier on and the last step was right. All seen only
+    # now, all rare (RETRO_COST); the positions tell (a) from (b) by the last spacing
+    for variant in range(5):
+        j = (0, 1, -1, 1, -1)[variant]
+        spacing = d_prev - j if variant < 3 else d_prev
+        if j != 0 and not (have_pos and spacing >= 1.0):
+            continue
+        lo = d_lo if j == 0 else 1
+        hi = d_hi if j == 0 else int(math.floor(x + j + 3.0 * s / per))
+        for d in range(lo, hi + 1):
+            e = t - (tr + (d - j) * per)
+            z = e / s
+            cost = 0.5 * z * z
+            if e > 0.0 and cost > cap:
+                cost = cap
+            # (a tick per repeated row since the last sample costs nothing: at rest
+            # the rows repeat because the positions do, and time goes on)
+            if d > d0 + c[_N_REPEAT]:
+                cost += (d - d0 - c[_N_REPEAT]) * skip_cost
+            # a slip of the phase alone changes no step: the positions cannot back it,
+            # so it must cost more than any one late stamp (the cap) could save; nor
+            # can a linear extrapolation back a longer last step (it sees only the
+            # ratio of this step to the last), only the quadratic one
+            cost += abs(j) * (RETRO_COST if variant < 3 and quad else SLIP_COST)
+            if have_pos and use_pos:
+                cost += 0.5 * _misfit(q, qs, float(d), spacing, b_prev, quad) / pe
+            if cost < best:
+                best = cost
+                best_d = d
+                best_j = j
+                best_spacing = spacing
+    return best_d, best_j, best_spacing
+
+
+@numba.njit(cache=True)
+def _update_clock(c: np.ndarray, t: float, per: float, s: float, d: int, j: int) -> float:
+    """α-β update of phase and period at the chosen tick; the delay scale, tail and skip
+    rates. Returns the apparent delay ``e`` [s]."""
+    tr = c[_T_REC]
+    d0 = max(1.0, math.floor(c[_MU_D] + 0.5))
+    dj = d - j           # ticks from the last sample's tick as it was taken
+    e = t - (tr + dj * per)
+    # a wider clip while the gains are large (the first ~256 samples of a lock: the
+    # period is still being learned; afterwards close to the median)
+    clip = CLIP if c[_K] >= 256.0 else 1.0 * CLIP
+    ec = min(max(e, -clip * s), clip * s)
+    kk = c[_K] + 1.0
+    alpha = max(ALPHA_MIN, 2.0 * (2.0 * kk - 1.0) / (kk * (kk + 1.0)))
+    beta = max(BETA_MIN, 6.0 / (kk * (kk + 1.0)))
+    c[_K] = kk
+    c[_T_REC] = tr + dj * per + alpha * ec
+    c[_PER] = per + beta * ec / d
+    c[_SCALE] = s + GAIN_RUNNING * (1.2533 * min(abs(e), 3.0 * s) - s)
+    c[_PTAIL] += GAIN_TAIL * ((1.0 if e > 3.0 * s else 0.0) - c[_PTAIL])
+    c[_P_SKIP] += GAIN_TAIL * ((1.0 if d > d0 else 0.0) - c[_P_SKIP])
+    c[_MU_D] += GAIN_RUNNING * (d - c[_MU_D])
+    return e
+
+
+@numba.njit(cache=True)
+def _update_misfits(c: np.ndarray, qs: np.ndarray, q: np.ndarray, d: int, spacing: float,
+                    b_prev: float, d_raw: float, d_raw_q: float) -> None:
+    """Running misfits of both extrapolations at the chosen tick (they scale the
+    positions' cost), and, sample by sample beside those on the raw instants, the pairs
+    the auto choice compares."""
+    rec_l = _misfit(q, qs, float(d), spacing, 0.0, False)
+    _running(c, _PE_REC, _PE_REC_N, rec_l)
+    if c[_PE_REC_N] <= 1.0:
+        c[_PE_SLOW] = rec_l
+    else:
+        c[_PE_SLOW] += GAIN_SLOW * (min(rec_l, 100.0 * c[_PE_SLOW]) - c[_PE_SLOW])
+    rec_q = -1.0
+    if b_prev > 0.0:
+        rec_q = _misfit(q, qs, float(d), spacing, b_prev, True)
+        _running(c, _PE_QUAD, _PE_QUAD_N, rec_q)
+    if d_raw >= 0.0:
+        _paired(c, _A_RAW_L, _A_REC_L, _A_N_L, d_raw, rec_l)
+    if d_raw_q >= 0.0 and rec_q >= 0.0:
+        _paired(c, _A_RAW_Q, _A_REC_Q, _A_N_Q, d_raw_q, rec_q)
+
+
+@numba.njit(cache=True)
+def _auto_choice(c: np.ndarray, n: int) -> None:
+    """clock auto: use the recovered instants while they extrapolate the positions
+    SWITCH times better than the raw ones, each choice held AUTO_DWELL samples."""
+    # compare like with like: the quadratic extrapolations when there are enough
+    ka = _A_RAW_Q if c[_A_N_Q] >= AUTO_SAMPLES else _A_RAW_L
+    kr = _A_REC_Q if c[_A_N_Q] >= AUTO_SAMPLES else _A_REC_L
+    # (a misfit of a nanoradian is rounding, not a wrong time base)
+    tiny = AUTO_MIN_MISFIT * n
+    c[_A_DWELL] += 1.0
+    if c[_A_N_L] >= AUTO_SAMPLES and max(c[ka], c[kr]) > tiny \
+            and c[_A_DWELL] >= AUTO_DWELL:
+        if c[_USE_REC] == 0.0 and SWITCH * c[kr] < c[ka]:
+            c[_USE_REC] = 1.0
+            c[_A_DWELL] = 0.0
+        elif c[_USE_REC] > 0.0 and SWITCH * c[ka] < c[kr]:
+            c[_USE_REC] = 0.0
+            c[_A_DWELL] = 0.0
+
+
+@numba.njit(cache=True)
+def _repaired_instant(c: np.ndarray, d: int, per: float) -> float:
+    """The estimator's instant on the recovered clock: ``d`` ticks on, pulled slowly
+    (KAPPA) toward the tick line up to whole ticks (a late correction leaves one:
+    harmless to a step)."""
+    pred = c[_T_EST] + d * per
+    off = c[_T_REC] - pred
+    off -= per * math.floor(off / per + 0.5)
+    return pred + KAPPA * off
+
+
+@numba.njit(cache=True)
+def _count_ticks(c: np.ndarray, acq: np.ndarray, t: float, d: int, spacing: float,
+                 have_pos: bool) -> None:
+    """Keep the chosen increment (the last one corrected when it was a tick off) and,
+    over the first REFIT locked samples, their instants and ticks for the refit."""
+    c[_D_PREV2] = spacing if have_pos else 0.0
+    c[_D_PREV] = float(d)
+    c[_HAVE_PREV] = 2.0 if have_pos else 1.0
+    c[_TICKS] += d
+    c[_N_TOTAL] += d
+    kr = int(c[_REFIT_N])
+    if kr < REFIT:
+        acq[ACQ + kr] = t
+        acq[ACQ + REFIT + kr] = c[_N_TOTAL]
+        c[_REFIT_N] = kr + 1.0
+        if kr + 1 == REFIT:
+            _refit(c, acq)
+
+
+@numba.njit(cache=True)
+def _watch_phase(c: np.ndarray, acq: np.ndarray, qs: np.ndarray, t: float, e: float,
+                 per: float, d_prev: float, have_pos: bool, use_pos: bool,
+                 pe: float) -> int:
+    """A run of samples off by more than 0.45 tick the same way: the phase slipped by
+    whole ticks (skipped ticks taken for delays, at rest); put it back, and start over
+    when that keeps happening (another rate or tick). Flags."""
+    flags = 0
+    c[_SLIPS] *= 1.0 - 1.0 / SLIP_WINDOW
+    # (a longer run while the joints move fast enough for the positions to tell
+    # the ticks apart: a few late stamps in a row are delays then)
+    step2 = 0.0
+    if have_pos:
+        for i in range(qs.shape[1]):
+            step2 += (qs[0, i] - qs[1, i]) ** 2
+        step2 /= d_prev * d_prev
+    decisive = use_pos and 0.5 * step2 / pe > DECISIVE
+    run = SLIP_RUN_MOVING if decisive else SLIP_RUN
+    if abs(e) > 0.45 * per:
+        c[_BAD_TOTAL] += 1.0
+        # a run off the same way; the least delayed of its samples says by how
+        # many ticks the phase is off (delays alone rarely keep every one late)
+        if c[_BAD] > 0.0 and (e > 0.0) == (c[_BAD_SUM] > 0.0):
+            c[_BAD] += 1.0
+            if abs(e) < abs(c[_BAD_SUM]):
                 c[_BAD_SUM] = e
-            if c[_BAD] >= run:
-                jump = math.floor(c[_BAD_SUM] / per + 0.5)
-                c[_T_REC] += jump * per
-                # whole ticks gained over the ticks since the lock (or the last slip): the
-                # period was off by about that much
-                c[_PER] += 0.5 * jump * per / max(c[_TICKS], 64.0)
-                c[_TICKS] = 0.0
-                c[_BAD] = 0.0
-                c[_BAD_SUM] = 0.0
-                c[_BAD_TOTAL] = 0.0
-                c[_SLIPS] += 1.0
-                flags |= F_SLIP
-                if c[_SLIPS] > MAX_SLIPS:
-                    flags |= F_UNLOCK
-                    _start_acquisition(c, acq, t)
-            elif c[_BAD_TOTAL] >= BAD_RUN:   # off, and not by whole ticks: lost
-                flags |= F_UNLOCK
-                _start_acquisition(c, acq, t)
         else:
+            c[_BAD] = 1.0
+            c[_BAD_SUM] = e
+        if c[_BAD] >= run:
+            jump = math.floor(c[_BAD_SUM] / per + 0.5)
+            c[_T_REC] += jump * per
+            # whole ticks gained over the ticks since the lock (or the last slip): the
+            # period was off by about that much
+            c[_PER] += 0.5 * jump * per / max(c[_TICKS], 64.0)
+            c[_TICKS] = 0.0
             c[_BAD] = 0.0
             c[_BAD_SUM] = 0.0
             c[_BAD_TOTAL] = 0.0
+            c[_SLIPS] += 1.0
+            flags |= F_SLIP
+            if c[_SLIPS] > MAX_SLIPS:
+                flags |= F_UNLOCK
+                _start_acquisition(c, acq, t)
+        elif c[_BAD_TOTAL] >= BAD_RUN:   # off, and not by whole ticks: lost
+            flags |= F_UNLOCK
+            _start_acquisition(c, acq, t)
+    else:
+        c[_BAD] = 0.0
+        c[_BAD_SUM] = 0.0
+        c[_BAD_TOTAL] = 0.0
+    return flags
+
+
+@numba.njit(cache=True)
+def _track(c: np.ndarray, acq: np.ndarray, qs: np.ndarray, q: np.ndarray, t: float,
+           h_raw: float, d_raw: float, d_raw_q: float,
+           clock: int) -> tuple[float, float, int, int]:
+    """A sample on a locked clock: its tick, the clock's update, the auto choice, the
+    phase watch. Returns ``(t_est, t_rec, ticks, flags)``."""
+    per = c[_PER]
+    s = max(c[_SCALE], SCALE_FLOOR * per)
+    x = (t - c[_T_REC]) / per
+    d_prev = c[_D_PREV]
+    have_pos = c[_HAVE_PREV] > 0.0 and d_prev > 0.0
+    # stamps exactly on their tick (a controller's clock) decide alone: the positions
+    # would only mislead (a sudden stop fits a shorter step better)
+    exact = c[_SCALE] <= SCALE_FLOOR * per * (1.0 + 1e-9)
+    use_pos = have_pos and c[_PE_REC_N] >= 4.0 and not exact
+    b_prev = c[_D_PREV2] if c[_HAVE_PREV] > 1.0 else 0.0
+    quad = b_prev > 0.0 and c[_PE_QUAD_N] >= 4.0 and c[_PE_QUAD] < c[_PE_REC]
+    pe = _misfit_scale(c, qs, q, quad)
+    d, j, spacing = _best_tick(c, qs, q, t, per, s, x, d_prev, have_pos, use_pos, b_prev,
+                               quad, pe)
+    e = _update_clock(c, t, per, s, d, j)
+    if have_pos:
+        _update_misfits(c, qs, q, d, spacing, b_prev, d_raw, d_raw_q)
+    if clock == 2 and h_raw > 0.0:
+        _auto_choice(c, q.shape[0])
+    flags = F_LOCKED
+    if h_raw <= 0.0:
+        flags |= F_JITTER
+    if j != 0:
+        flags |= F_RETRO
+    t_rec = c[_T_REC]
+    t_est = t
+    if c[_USE_REC] > 0.0:
+        t_est = _repaired_instant(c, d, per)
+        flags |= F_REPAIRED
+    _count_ticks(c, acq, t, d, spacing, have_pos)
+    flags |= _watch_phase(c, acq, qs, t, e, per, d_prev, have_pos, use_pos, pe)
+    return t_est, t_rec, d, flags
+
+
+@numba.njit(cache=True)
+def _step(c: np.ndarray, qs: np.ndarray, q: np.ndarray, t: float, h_raw: float,
+          t_est: float, t_rec: float, ticks: int, flags: int, out: np.ndarray) -> None:
+    """STEP to ``t_est``; the sample becomes the last accepted one."""
     if t_est <= c[_T_EST]:
         # back on raw instants after recovered ones (auto, or a lost lock): the two
         # differ by the delay, so keep time increasing by the step the stamps say
@@ -901,6 +993,43 @@ def _decide(cfg: np.ndarray, c: np.ndarray, ring: np.ndarray, acq: np.ndarray,
     qs[1, :] = qs[0]
     qs[0, :] = q
     c[_N_REPEAT] = 0.0
+
+
+@numba.njit(cache=True)
+def _decide(cfg: np.ndarray, c: np.ndarray, ring: np.ndarray, acq: np.ndarray,
+            qs: np.ndarray, t: float, q: np.ndarray, out: np.ndarray) -> None:
+    """Classify and time one sample; updates the state arrays in place.
+
+    out = [action, reason, t_est, dt, ticks, flags, period, max_gap, t_rec]
+    """
+    _begin(cfg, c, ring, t, out)
+    if _nonfinite(t, q):
+        _skip(c, out, R_NONFINITE, False)
+        return
+    clock = int(cfg[3])
+    if c[_HAVE] == 0.0:
+        _first(c, acq, qs, q, t, clock, out)
+        return
+    h_raw = t - c[_T_RAW]
+    stale = _stale(cfg, c, qs, q, h_raw, clock)
+    if stale != R_OK:
+        _skip(c, out, stale, True)
+        return
+    if _discontinuity(c, ring, acq, qs, q, t, h_raw, out[7], clock, out):
+        return
+    # a step: forward, or (clock locked) a stamp that did not increase: host jitter
+    if h_raw > 0.0:
+        _push_step(c, ring, h_raw)
+    d_raw, d_raw_q = _raw_misfits(c, qs, q, h_raw)
+    t_est = t
+    t_rec = t
+    ticks = 0
+    flags = 0
+    if clock > 0 and not c[_LOCKED] > 0.0:
+        flags = _acquire(c, acq, t, clock)
+    elif clock > 0:
+        t_est, t_rec, ticks, flags = _track(c, acq, qs, q, t, h_raw, d_raw, d_raw_q, clock)
+    _step(c, qs, q, t, h_raw, t_est, t_rec, ticks, flags, out)
 
 
 @numba.njit(cache=True)
