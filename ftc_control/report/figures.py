@@ -1,17 +1,24 @@
 """Figures of a run, as the paper's Figures 2-7 show them, and comparison overlays.
 
 Every function writes one PNG and returns its path. Matplotlib runs headless (Agg).
+
+Drawing cost does not grow with a run's length: each line is decimated to the pixel columns of
+its axes (:func:`envelope`: per column, the samples at its minimum and its maximum, so that a
+spike of one sample still shows), and the layout is fixed in inches (:func:`panels`) instead of
+measured from every tick label (``tight_layout`` over the 14 axes of a 7-joint figure took
+seconds).
 """
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Sequence
+from typing import Any, Sequence
 
 import matplotlib
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
+from matplotlib import ticker  # noqa: E402
 
 from ftc_control.report.data import RunData  # noqa: E402
 
@@ -25,6 +32,16 @@ TITLES = {
 }
 COLORS = {"ftc_state": "tab:gray", "oftc1": "tab:blue", "oftc2": "tab:orange",
           "fidc": "tab:red", "oftc1_implicit": "tab:cyan", "oftc2_implicit": "tab:olive"}
+#: Resolution of every PNG (dots per inch).
+DPI = 110
+#: Fixed margins of a grid of panels (inches): room for tick labels and a two-line y label on
+#: the left of each column, the x label below, the title above.
+LEFT, RIGHT, BOTTOM, TOP, GAP_W, GAP_H = 1.05, 0.25, 0.55, 0.5, 1.05, 0.3
+#: Decimation bins per pixel column (a whole number: each column is a union of bins, so its
+#: minimum and maximum are exact).
+BINS_PER_COLUMN = 2
+#: Decimate only lines with more samples than this many per pixel column.
+DECIMATE_ABOVE = 4
 
 
 def title_of(scenario: str) -> str:
@@ -32,31 +49,131 @@ def title_of(scenario: str) -> str:
     return TITLES.get(scenario, scenario)
 
 
+def panels(nrows: int, ncols: int, width: float, row_height: float
+           ) -> tuple[plt.Figure, np.ndarray]:
+    """A figure of ``nrows x ncols`` panels sharing the time axis, laid out in inches.
+
+    Parameters
+    ----------
+    nrows, ncols : int
+    width : float
+        Figure width (in).
+    row_height : float
+        Height of one row of panels, its gap included (in).
+
+    Returns
+    -------
+    fig : matplotlib.figure.Figure
+    axes : ndarray of Axes, shape (nrows, ncols)
+    """
+    height = BOTTOM + TOP + row_height * nrows
+    fig, axes = plt.subplots(nrows, ncols, figsize=(width, height), squeeze=False,
+                             sharex=True)
+    panel_w = (width - LEFT - RIGHT - GAP_W * (ncols - 1)) / ncols
+    panel_h = row_height - GAP_H
+    fig.subplots_adjust(left=LEFT / width, right=1.0 - RIGHT / width,
+                        bottom=BOTTOM / height, top=1.0 - TOP / height,
+                        wspace=GAP_W / panel_w, hspace=GAP_H / panel_h)
+    return fig, axes
+
+
 def _save(fig: plt.Figure, path: Path) -> Path:
-    # keep 0.45 inch at the top for the title, whatever the figure's height (7 joints: 20 in)
-    fig.tight_layout(rect=(0.0, 0.0, 1.0, 1.0 - 0.45 / fig.get_figheight()))
-    fig.savefig(path, dpi=110)
+    # zlib level 3: two thirds of the default 6's encoding time (0.06 against 0.09 s for a
+    # 1210 x 2200 pixel figure) for 12 % more bytes
+    fig.savefig(path, dpi=DPI, pil_kwargs={"compress_level": 3})
     plt.close(fig)
     return path
 
 
-def _logabs(ax: plt.Axes, t: np.ndarray, y: np.ndarray, **kw: object) -> None:
-    ax.semilogy(t, np.maximum(np.abs(y), 1e-12), **kw)
+def envelope(t: np.ndarray, y: np.ndarray, x0: float, x1: float, columns: int) -> np.ndarray:
+    """Indices of the samples that draw the same line at ``columns`` pixel columns.
+
+    The span ``[x0, x1]`` is cut into ``BINS_PER_COLUMN * columns`` equal bins; in each, the
+    samples at the minimum and at the maximum are kept (in time order), with the first and
+    last samples and the first of each run of NaN (where the line breaks). Every pixel
+    column then has the extremes it had with all the samples.
+
+    Parameters
+    ----------
+    t : ndarray, shape (N,)
+        Nondecreasing abscissae.
+    y : ndarray, shape (N,)
+    x0, x1 : float
+        The axis limits.
+    columns : int
+        Pixel columns of the axes.
+
+    Returns
+    -------
+    ndarray of int, sorted
+    """
+    n = t.shape[0]
+    bins = BINS_PER_COLUMN * max(int(columns), 1)
+    if n <= DECIMATE_ABOVE * columns or not x1 > x0:
+        return np.arange(n)
+    b = np.clip(((t - x0) * (bins / (x1 - x0))).astype(np.int64), -1, bins)
+    starts = np.flatnonzero(np.r_[True, b[1:] != b[:-1]])
+    seg = np.cumsum(np.r_[False, b[1:] != b[:-1]])
+    nan = np.isnan(y)
+    lo = np.where(nan, np.inf, y)
+    hi = np.where(nan, -np.inf, y)
+    keep = np.zeros(n, dtype=bool)
+    for vals, ufunc in ((lo, np.minimum), (hi, np.maximum)):
+        ext = ufunc.reduceat(vals, starts)
+        hit = np.flatnonzero(vals == ext[seg])
+        first = hit[np.r_[True, seg[hit][1:] != seg[hit][:-1]]]
+        keep[first] = True
+    keep[np.flatnonzero(nan & ~np.r_[False, nan[:-1]])] = True
+    keep[0] = keep[-1] = True
+    return np.flatnonzero(keep)
+
+
+def _columns(ax: Any) -> int:
+    """Pixel columns of an axes at :data:`DPI`."""
+    fig = ax.get_figure()
+    return max(1, int(round(ax.get_position().width * fig.get_figwidth() * DPI)))
+
+
+def line(ax: Any, t: np.ndarray, y: np.ndarray, *, log: bool = False,
+         xlim: tuple[float, float] | None = None, **kw: Any) -> None:
+    """Plot ``y(t)`` decimated to the axes' pixel columns (:func:`envelope`).
+
+    ``log``: ``max(|y|, 1e-12)`` on a logarithmic axis. ``xlim``: the axis limits, set here
+    (default: the span of ``t``).
+    """
+    y = np.maximum(np.abs(y), 1e-12) if log else np.asarray(y)
+    x0, x1 = (float(t[0]), float(t[-1])) if xlim is None else xlim
+    if x1 > x0:
+        ax.set_xlim(x0, x1)
+    keep = envelope(t, y, x0, x1, _columns(ax))
+    if log:
+        ax.semilogy(t[keep], y[keep], **kw)
+        # one tick per decade at most, labelled 1e-06: minor ticks (8 a decade over 12
+        # decades) and mathtext labels were most of a figure's drawing time
+        ax.yaxis.set_major_locator(ticker.LogLocator(numticks=8))
+        ax.yaxis.set_major_formatter(ticker.LogFormatter(labelOnlyBase=True))
+        ax.yaxis.set_minor_locator(ticker.NullLocator())
+    else:
+        ax.plot(t[keep], y[keep], **kw)
+
+
+def _span(runs: Sequence[RunData]) -> tuple[float, float]:
+    return (min(float(r.t[0]) for r in runs), max(float(r.t[-1]) for r in runs))
 
 
 def velocity_figure(run: RunData, path: Path) -> Path:
     """Actual and estimated joint velocities (paper's Figures 2 and 5) and the estimation error."""
     n = len(run.joints)
-    fig, axes = plt.subplots(n, 2, figsize=(11, 2.8 * n), squeeze=False, sharex=True)
+    fig, axes = panels(n, 2, 11, 2.8)
     for j, name in enumerate(run.joints):
         ax = axes[j, 0]
-        ax.plot(run.t, run.v[:, j], color="k", lw=1.2, label="actual q̇")
-        ax.plot(run.t, run.p2[:, j], color="tab:blue", lw=1.0, ls="--", label="estimated p̂2")
+        line(ax, run.t, run.v[:, j], color="k", lw=1.2, label="actual q̇")
+        line(ax, run.t, run.p2[:, j], color="tab:blue", lw=1.0, ls="--", label="estimated p̂2")
         ax.set_ylabel(f"{name} velocity (rad/s)")
         ax.grid(alpha=0.3)
         ax.legend(loc="upper right", fontsize=8)
         ax = axes[j, 1]
-        _logabs(ax, run.t, run.p2[:, j] - run.v[:, j], color="tab:blue", lw=0.8)
+        line(ax, run.t, run.p2[:, j] - run.v[:, j], log=True, color="tab:blue", lw=0.8)
         ax.set_ylabel(f"{name} |p̂2 - q̇| (rad/s)")
         ax.grid(alpha=0.3, which="both")
     for ax in axes[-1]:
@@ -68,16 +185,16 @@ def velocity_figure(run: RunData, path: Path) -> Path:
 def tracking_figure(run: RunData, path: Path) -> Path:
     """Tracking errors e = q - q_d (paper's Figures 3 and 6), linear and logarithmic."""
     n = len(run.joints)
-    fig, axes = plt.subplots(n, 2, figsize=(11, 2.8 * n), squeeze=False, sharex=True)
+    fig, axes = panels(n, 2, 11, 2.8)
     e = run.q - run.qd
     for j, name in enumerate(run.joints):
         ax = axes[j, 0]
-        ax.plot(run.t, e[:, j], color="tab:blue", lw=1.0)
+        line(ax, run.t, e[:, j], color="tab:blue", lw=1.0)
         ax.axhline(0.0, color="k", lw=0.5)
         ax.set_ylabel(f"{name} e (rad)")
         ax.grid(alpha=0.3)
         ax = axes[j, 1]
-        _logabs(ax, run.t, e[:, j], color="tab:blue", lw=0.8)
+        line(ax, run.t, e[:, j], log=True, color="tab:blue", lw=0.8)
         ax.set_ylabel(f"{name} |e| (rad)")
         ax.grid(alpha=0.3, which="both")
     for ax in axes[-1]:
@@ -89,10 +206,10 @@ def tracking_figure(run: RunData, path: Path) -> Path:
 def torque_figure(run: RunData, path: Path) -> Path:
     """Control torques (paper's Figures 4 and 7)."""
     n = len(run.joints)
-    fig, axes = plt.subplots(n, 1, figsize=(11, 2.6 * n), squeeze=False, sharex=True)
+    fig, axes = panels(n, 1, 11, 2.6)
     for j, name in enumerate(run.joints):
         ax = axes[j, 0]
-        ax.plot(run.t, run.tau[:, j], color="tab:green", lw=0.8)
+        line(ax, run.t, run.tau[:, j], color="tab:green", lw=0.8)
         ax.set_ylabel(f"{name} τ (N·m)")
         ax.grid(alpha=0.3)
     axes[-1, 0].set_xlabel("time (s)")
@@ -115,13 +232,15 @@ def comparison_figures(runs: Sequence[RunData], outdir: Path) -> list[Path]:
     joints = runs[0].joints
     n = len(joints)
     paths = []
-    fig, axes = plt.subplots(n, 2, figsize=(12, 3.0 * n), squeeze=False, sharex=True)
+    span = _span(runs)
+    fig, axes = panels(n, 2, 12, 3.0)
     for run in runs:
         c = COLORS.get(run.scenario)
         e = run.q - run.qd
         for j, name in enumerate(joints):
-            axes[j, 0].plot(run.t, e[:, j], lw=0.9, color=c, label=run.scenario)
-            _logabs(axes[j, 1], run.t, e[:, j], lw=0.7, color=c, label=run.scenario)
+            line(axes[j, 0], run.t, e[:, j], xlim=span, lw=0.9, color=c, label=run.scenario)
+            line(axes[j, 1], run.t, e[:, j], log=True, xlim=span, lw=0.7, color=c,
+                 label=run.scenario)
             axes[j, 0].set_ylabel(f"{name} e (rad)")
             axes[j, 1].set_ylabel(f"{name} |e| (rad)")
     for ax in axes.ravel():
@@ -132,11 +251,12 @@ def comparison_figures(runs: Sequence[RunData], outdir: Path) -> list[Path]:
     fig.suptitle("Tracking error, scenarios compared")
     paths.append(_save(fig, outdir / "compare_tracking_error.png"))
 
-    fig, axes = plt.subplots(n, 1, figsize=(12, 2.8 * n), squeeze=False, sharex=True)
+    fig, axes = panels(n, 1, 12, 2.8)
     for run in runs:
         c = COLORS.get(run.scenario)
         for j, name in enumerate(joints):
-            axes[j, 0].plot(run.t, run.tau[:, j], lw=0.7, color=c, label=run.scenario)
+            line(axes[j, 0], run.t, run.tau[:, j], xlim=span, lw=0.7, color=c,
+                 label=run.scenario)
             axes[j, 0].set_ylabel(f"{name} τ (N·m)")
     for ax in axes.ravel():
         ax.grid(alpha=0.3)
@@ -145,12 +265,12 @@ def comparison_figures(runs: Sequence[RunData], outdir: Path) -> list[Path]:
     fig.suptitle("Control torque, scenarios compared")
     paths.append(_save(fig, outdir / "compare_torque.png"))
 
-    fig, axes = plt.subplots(n, 1, figsize=(12, 2.8 * n), squeeze=False, sharex=True)
+    fig, axes = panels(n, 1, 12, 2.8)
     for run in runs:
         c = COLORS.get(run.scenario)
         for j, name in enumerate(joints):
-            _logabs(axes[j, 0], run.t, run.p2[:, j] - run.v[:, j], lw=0.7, color=c,
-                    label=run.scenario)
+            line(axes[j, 0], run.t, run.p2[:, j] - run.v[:, j], log=True, xlim=span, lw=0.7,
+                 color=c, label=run.scenario)
             axes[j, 0].set_ylabel(f"{name} |p̂2 - q̇| (rad/s)")
     for ax in axes.ravel():
         ax.grid(alpha=0.3, which="both")
@@ -174,16 +294,17 @@ def implicit_figure(pairs: Sequence[tuple[str, dict[str, RunData]]], path: Path)
     n = len(joints)
     styles = {"explicit": ("tab:red", "-"), "explicit, delay 1": ("tab:red", ":"),
               "implicit": ("tab:blue", "-"), "implicit, delay 1": ("tab:blue", ":")}
-    fig, axes = plt.subplots(len(pairs) * n, 2, figsize=(12, 2.5 * n * len(pairs)),
-                             squeeze=False, sharex=True)
+    fig, axes = panels(len(pairs) * n, 2, 12, 2.5)
+    span = _span([run for _, runs in pairs for run in runs.values()])
     for p, (title, runs) in enumerate(pairs):
         for j, name in enumerate(joints):
             row = p * n + j
             for label, run in runs.items():
                 c, ls = styles.get(label, ("k", "-"))
-                _logabs(axes[row, 0], run.t, run.q[:, j] - run.qd[:, j], color=c, ls=ls, lw=0.7,
-                        label=label)
-                axes[row, 1].plot(run.t, run.tau[:, j], color=c, ls=ls, lw=0.6, label=label)
+                line(axes[row, 0], run.t, run.q[:, j] - run.qd[:, j], log=True, xlim=span,
+                     color=c, ls=ls, lw=0.7, label=label)
+                line(axes[row, 1], run.t, run.tau[:, j], xlim=span, color=c, ls=ls, lw=0.6,
+                     label=label)
             axes[row, 0].set_ylabel(f"{title}\n{name} |e| (rad)", fontsize=8)
             axes[row, 1].set_ylabel(f"{name} τ (N·m)", fontsize=8)
     for ax in axes.ravel():
