@@ -29,8 +29,9 @@ from __future__ import annotations
 import os
 from pathlib import Path
 from types import TracebackType
-from typing import Any
+from typing import Any, Sequence
 
+import numpy as np
 import yaml
 
 from ftc_control import __version__
@@ -323,6 +324,76 @@ class BagWriter:
             self.flush()
         elif self.split_size is not None and self._file_size() >= self.split_size:
             self._rotate()
+
+    def write_rows(self, topics: Sequence[str], log_time_ns: np.ndarray,
+                   rows: Sequence[np.ndarray]) -> None:
+        """Append one message per topic per sample, sample by sample.
+
+        Message ``k`` of ``topics[i]`` is row ``k`` of the byte matrix ``rows[i]``, logged at
+        ``log_time_ns[k]``; the messages of a sample follow each other in the order of
+        ``topics`` (the order a live graph publishes them). The bag is the one :meth:`write`
+        per message gives (chunk and split bounds are checked once per sample, before and
+        after its messages, so a chunk may end one sample later): this is the path of
+        whole simulations, where the per-message work of :meth:`write` would cost about as
+        much as the mcap writer itself.
+
+        Parameters
+        ----------
+        topics : sequence of str, length m
+            Topics declared with :meth:`add_topic`.
+        log_time_ns : numpy.ndarray of int64, shape (K,)
+            Nondecreasing log times.
+        rows : sequence of m numpy.ndarray of uint8, shape (K, size_i)
+            The serialized messages (CDR with the encapsulation header), one per row.
+
+        Raises
+        ------
+        FtcBagError
+            A topic not added, rows that do not match the log times, a closed writer.
+        """
+        self._check_open()
+        missing = [t for t in topics if t not in self._topics]
+        if missing:
+            raise FtcBagError(f"bag '{self.path}': topics {missing} were not added "
+                              "(call add_topic first)")
+        k_n = int(np.asarray(log_time_ns).shape[0])
+        blobs = []
+        for topic, block in zip(topics, rows):
+            if block.ndim != 2 or block.shape[0] != k_n or block.dtype != np.uint8:
+                raise FtcBagError(f"bag '{self.path}': messages of '{topic}': expected a "
+                                  f"uint8 matrix of {k_n} rows, got {block.dtype} "
+                                  f"{block.shape}")
+            data = np.ascontiguousarray(block).tobytes()
+            size = block.shape[1]
+            blobs.append([data[i:i + size] for i in range(0, len(data), size)])
+        entries = [self._topics[t] for t in topics]
+        add = self._mcap.add_message
+        channels = [e.channel for e in entries]
+        m = len(entries)
+        for k, t in enumerate(np.asarray(log_time_ns, dtype=np.int64).tolist()):
+            if t >= self._split_deadline:
+                self._rotate()
+                add = self._mcap.add_message
+                channels = [e.channel for e in entries]
+            file = self._file
+            if not file.count:
+                self._split_deadline = t + self._split_ns
+            if self._chunk_deadline == _NEVER:
+                self._chunk_deadline = t + self._chunk_ns
+            for ch, msgs in zip(channels, blobs):
+                add(ch, t, msgs[k], t, 0)
+            file.count += m
+            if t < file.start:
+                file.start = t
+            if t > file.end:
+                file.end = t
+            if t >= self._chunk_deadline:
+                self.flush()
+            elif self.split_size is not None and self._file_size() >= self.split_size:
+                self._rotate()
+        for e in entries:
+            e.count += k_n
+        self._count += m * k_n
 
     def flush(self) -> None:
         """Write the open chunk now (so that a crash cannot lose it)."""

@@ -8,13 +8,18 @@ are imported lazily so that ``ftc --help`` is fast and ``ftc sim`` needs no ROS.
 """
 from __future__ import annotations
 
-import argparse
-import importlib
-import sys
-from typing import Sequence
+import time
 
-from ftc_control import __version__
-from ftc_control.errors import FtcError
+#: When ``ftc`` started (before its imports): the start of its commands' stage timing.
+STARTED = time.perf_counter()
+
+import argparse  # noqa: E402
+import importlib  # noqa: E402
+import sys  # noqa: E402
+from typing import Sequence  # noqa: E402
+
+from ftc_control import __version__  # noqa: E402
+from ftc_control.errors import FtcError  # noqa: E402
 
 _COMMANDS = (
     ("demo", "ftc_control.cli.demo"),

@@ -1,8 +1,11 @@
-"""A small progress line for long commands (stderr; quiet when not a terminal)."""
+"""A small progress line for long commands (stderr; quiet when not a terminal), and the
+time each stage of a command took."""
 from __future__ import annotations
 
 import sys
 import time
+from contextlib import contextmanager
+from typing import Iterator
 
 
 class Progress:
@@ -41,3 +44,44 @@ class Progress:
                 self._done_marks.add(mark)
                 self.stream.write(f"{self.label}: {100 * mark:.0f}% ({elapsed:.1f} s)\n")
                 self.stream.flush()
+
+
+class Stages:
+    """Wall time of a command's stages, said in one line at the end (:meth:`line`), counted
+    from the start of ``ftc`` (its imports are the first stage).
+
+    Stages run one after the other (:meth:`stage`) or beside them, in other processes
+    (:meth:`beside`: their own time, which overlaps the others).
+    """
+
+    def __init__(self) -> None:
+        from ftc_control.cli.main import STARTED
+
+        now = time.perf_counter()
+        self.t0 = min(STARTED, now)
+        # what came before this object: the interpreter's imports and the command line
+        self.items: list[tuple[str, float, bool]] = [("start-up", now - self.t0, False)]
+
+    @contextmanager
+    def stage(self, name: str) -> Iterator[None]:
+        """Time the ``with`` block as the stage ``name``."""
+        t = time.perf_counter()
+        try:
+            yield
+        finally:
+            self.items.append((name, time.perf_counter() - t, False))
+
+    def beside(self, name: str, seconds: float) -> None:
+        """A stage that ran in another process for ``seconds``."""
+        self.items.append((name, seconds, True))
+
+    @property
+    def total(self) -> float:
+        """Seconds since this object was made."""
+        return time.perf_counter() - self.t0
+
+    def line(self, head: str) -> str:
+        """``head in T s: a 0.10 s, b 1.20 s, c 0.90 s (beside)``."""
+        parts = [f"{name} {s:.2f} s" + (" (beside)" if beside else "")
+                 for name, s, beside in self.items]
+        return f"{head} in {self.total:.2f} s: " + ", ".join(parts)

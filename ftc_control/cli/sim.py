@@ -2,6 +2,8 @@
 from __future__ import annotations
 
 import argparse
+import os
+import shutil
 import sys
 from pathlib import Path
 from typing import Any
@@ -22,6 +24,9 @@ TOPICS = {
     "/ftc_controller/reference": "sensor_msgs/msg/JointState",
     "/clock": "rosgraph_msgs/msg/Clock",
 }
+#: The order in which the live graph publishes a sample's messages.
+SAMPLE_ORDER = ("/clock", "/joint_states", "/plant/ground_truth", "/velocity_observer/joint_states",
+                "/ftc_controller/reference", "/ftc_controller/torque")
 
 
 def register(sub: Any) -> None:
@@ -57,65 +62,118 @@ def write_sim_bag(result: SimResult, scenario: ScenarioFile, path: Path) -> int:
     """Write a simulation to a rosbag2 MCAP bag with the contract's topics; returns #messages.
 
     Each sample ``k`` gives one message per topic, stamped (header and log time) with the
-    sample's simulated time, in the order the live graph produces them.
+    sample's simulated time, in the order the live graph produces them. The messages are
+    serialized topic by topic in batches (:class:`~ftc_control.messages.joint_state.BatchEncoder`)
+    and handed to the mcap writer sample by sample (:meth:`BagWriter.write_rows`):
+    ``bench/bench_sim_bag.py`` compares the whole with the mcap writer alone. A bag that
+    fails while being written is removed.
     """
     from ftc_control.bags.writer import BagWriter
-    from ftc_control.messages.joint_state import JointStateEncoder, encode_clock
+    from ftc_control.messages.joint_state import BatchEncoder, encode_clocks
 
     joints = result.joints
     pub_vel = bool(scenario.params["plant_simulator"]["publish_velocity"])
     pub_eff = bool(scenario.params["plant_simulator"]["publish_effort"])
-    enc = JointStateEncoder(joints)
     command = result.tau if result.tau_command is None else result.tau_command
-    empty = np.empty(0)
-    zero = np.zeros(len(joints))
-    count = 0
-    with BagWriter(path) as bag:
-        for topic, msgtype in TOPICS.items():
-            bag.add_topic(topic, msgtype)
-        for k in range(result.stamp_ns.shape[0]):
-            s = int(result.stamp_ns[k])
-            msgs = (
-                ("/clock", encode_clock(s)),
-                ("/joint_states", enc.encode(s, result.q_meas[k],
-                                             result.v[k] if pub_vel else empty,
-                                             (result.tau[k - 1] if k else zero) if pub_eff
-                                             else empty)),
-                # as the live plant: effort = the torque applied over the period ending here
-                ("/plant/ground_truth", enc.encode(s, result.q[k], result.v[k],
-                                                   result.tau[k - 1] if k else zero)),
-                ("/velocity_observer/joint_states", enc.encode(s, result.p1[k], result.p2[k])),
-                ("/ftc_controller/reference", enc.encode(s, result.qd[k], result.vd[k])),
-                ("/ftc_controller/torque", enc.encode(s, empty, empty, command[k])),
-            )
-            for topic, data in msgs:
-                bag.write(topic, s, data)
-                count += 1
-    return count
+    # as the live plant: effort = the torque applied over the period ending here
+    applied = np.vstack([np.zeros((1, len(joints))), result.tau[:-1]])
+    stamps = result.stamp_ns
+    measured = {"position": result.q_meas}
+    if pub_vel:
+        measured["velocity"] = result.v
+    if pub_eff:
+        measured["effort"] = applied
+    rows = {
+        "/clock": encode_clocks(stamps),
+        "/joint_states": BatchEncoder(joints, tuple(measured)).encode_rows(stamps, **measured),
+        "/plant/ground_truth": BatchEncoder(joints, ("position", "velocity", "effort"))
+        .encode_rows(stamps, position=result.q, velocity=result.v, effort=applied),
+        "/velocity_observer/joint_states": BatchEncoder(joints, ("position", "velocity"))
+        .encode_rows(stamps, position=result.p1, velocity=result.p2),
+        "/ftc_controller/reference": BatchEncoder(joints, ("position", "velocity"))
+        .encode_rows(stamps, position=result.qd, velocity=result.vd),
+        "/ftc_controller/torque": BatchEncoder(joints, ("effort",))
+        .encode_rows(stamps, effort=command),
+    }
+    try:
+        with BagWriter(path, chunk_duration_s=None) as bag:
+            for topic, msgtype in TOPICS.items():
+                bag.add_topic(topic, msgtype)
+            bag.write_rows(SAMPLE_ORDER, stamps, [rows[t] for t in SAMPLE_ORDER])
+            return bag.message_count
+    except BaseException:
+        shutil.rmtree(path, ignore_errors=True)  # no half-written bag
+        raise
+
+
+#: Simulated time of each of the report's offline studies (s).
+STUDY_DURATION = 3.0
 
 
 def run(args: argparse.Namespace) -> int:
-    """Run ``ftc sim``."""
+    """Run ``ftc sim``.
+
+    The report's offline studies run in worker processes beside the closed loop, the bag is
+    written by a forked child beside the figures, and each stage's time is said at the end.
+    """
+    from ftc_control.cli.background import Forked
+    from ftc_control.cli.progress import Stages
+    from ftc_control.report import studies as ST
     from ftc_control.report.data import RunData
     from ftc_control.report.markdown import write_report
 
-    scenario = load_scenario_with(args.params, args.set)
-    out = Path(args.output)
-    bag_dir = out / "bag"
-    if bag_dir.exists() and not args.no_bag:
-        raise FtcBagError(f"{bag_dir} exists already: choose another --output (nothing was "
-                          f"overwritten)")
-    out.mkdir(parents=True, exist_ok=True)
-    progress = Progress(f"ftc sim {scenario.name}", enabled=not args.quiet)
-    result = simulate(scenario, args.duration, progress=progress)
-    if not args.no_bag:
-        n = write_sim_bag(result, scenario, bag_dir)
-        if not args.quiet:
-            print(f"wrote {n} messages to {bag_dir}", file=sys.stderr)
-    run_data = RunData.from_sim(result)
-    files = write_report([run_data], out, mode="offline",
-                         params=None if args.no_sensitivity else {scenario.name: scenario})
+    stages = Stages()
+    with stages.stage("set-up"):
+        scenario = load_scenario_with(args.params, args.set)
+        out = Path(args.output)
+        bag_dir = out / "bag"
+        if bag_dir.exists() and not args.no_bag:
+            raise FtcBagError(f"{bag_dir} exists already: choose another --output (nothing "
+                              f"was overwritten)")
+        out.mkdir(parents=True, exist_ok=True)
+    params = None if args.no_sensitivity else {scenario.name: scenario}
+    running = None
+    if params:
+        running = ST.start(ST.plan(params, STUDY_DURATION), workers=_workers(),
+                           main=[(scenario, args.duration)])
+    writer = None
+    try:
+        progress = Progress(f"ftc sim {scenario.name}", enabled=not args.quiet)
+        with stages.stage("closed loop"):
+            result = simulate(scenario, args.duration, progress=progress)
+        if not args.no_bag:
+            writer = Forked(f"writing the bag {bag_dir}", write_sim_bag, result, scenario,
+                            bag_dir)
+        with stages.stage("report"):
+            studies = None if running is None else running.results(main=[(scenario, result)])
+            files = write_report([RunData.from_sim(result)], out, mode="offline",
+                                 params=params, sensitivity_duration=STUDY_DURATION,
+                                 studies=studies)
+        if running is not None:
+            stages.beside(f"{running.simulations} studies", running.seconds)
+        if writer is not None:
+            with stages.stage("waiting for the bag"):
+                n = writer.result()
+            stages.beside("bag", writer.seconds)
+            files.insert(0, bag_dir)
+            writer = None
+    finally:
+        if running is not None:
+            running.close()
+        if writer is not None:
+            writer.stop()
     if not args.quiet:
-        for f in files:
+        if not args.no_bag:
+            print(f"wrote {n} messages to {bag_dir}", file=sys.stderr)
+        for f in files[1:] if not args.no_bag else files:
             print(f"wrote {f}", file=sys.stderr)
+        rate = args.duration / max(stages.total, 1e-9)
+        print(stages.line(f"ftc sim: {args.duration:g} s simulated ({rate:.1f}x real time)"),
+              file=sys.stderr)
     return 0
+
+
+def _workers() -> int:
+    """Worker processes for the studies: the cores but the one of the closed loop (at
+    least one)."""
+    return max(1, (os.cpu_count() or 2) - 1)

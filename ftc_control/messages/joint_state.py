@@ -40,12 +40,14 @@ from ftc_control.errors import FtcInputError
 
 __all__ = [
     "ENCAPSULATION_LE",
+    "BatchEncoder",
     "JointStateArrays",
     "JointStateEncoder",
     "JointSelector",
     "encode_joint_state",
     "decode_joint_state",
     "encode_clock",
+    "encode_clocks",
     "encode_float64_multi_array",
     "ns_to_stamp",
     "stamp_to_ns",
@@ -290,6 +292,103 @@ def encode_float64_multi_array(values: ArrayLike) -> bytes:
         return head
     # the data count ends at absolute 16 (relative 12): 4 bytes of padding to 8
     return head + b"\x00\x00\x00\x00" + arr.tobytes()
+
+
+# --------------------------------------------------------------------------- batches
+
+#: The float64 fields of a JointState, in wire order.
+FIELDS = ("position", "velocity", "effort")
+
+
+def view_offset(arr: np.ndarray, buf: bytes) -> int:
+    """Byte offset of a ``numpy.frombuffer`` view ``arr`` inside ``buf``."""
+    return int(arr.__array_interface__["data"][0]
+               - np.frombuffer(buf, np.uint8).__array_interface__["data"][0])
+
+
+def _stamp_bytes(stamp_ns: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    sec, nsec = np.divmod(np.asarray(stamp_ns, dtype=np.int64), _NS_PER_S)
+    if sec.size and (sec.min() < _INT32_MIN or sec.max() > _INT32_MAX):
+        raise FtcInputError("stamp: outside the int32 seconds of builtin_interfaces/Time")
+    k = sec.shape[0]
+    return (sec.astype("<i4").view(np.uint8).reshape(k, 4),
+            nsec.astype("<u4").view(np.uint8).reshape(k, 4))
+
+
+class BatchEncoder:
+    """Serialize many JointStates of fixed names and field sizes at once, from one template.
+
+    The messages differ only in their stamps and float64 values, so they are rows of one
+    byte matrix: the template repeated, the stamps and values written in by column (the
+    bytes :class:`JointStateEncoder` gives, message by message, at a fraction of the cost).
+
+    Parameters
+    ----------
+    names : sequence of str, length n
+    fields : tuple of {'position', 'velocity', 'effort'}
+        The fields that hold n values; the others are left empty.
+    frame_id : str
+    """
+
+    def __init__(self, names: Sequence[str], fields: Sequence[str] = ("position",),
+                 frame_id: str = "") -> None:
+        unknown = [f for f in fields if f not in FIELDS]
+        if unknown:
+            raise FtcInputError(f"BatchEncoder: unknown fields {unknown}; expected some of "
+                                f"{FIELDS}")
+        n = len(names)
+        values = {f: np.zeros(n) if f in fields else _EMPTY_F64 for f in FIELDS}
+        tmpl = JointStateEncoder(names, frame_id).encode(0, **values)
+        msg = decode_joint_state(tmpl)
+        self.n = n
+        self.fields = tuple(f for f in FIELDS if f in fields)
+        self.size = len(tmpl)
+        self.template = np.frombuffer(tmpl, np.uint8)
+        self.offsets = {f: view_offset(getattr(msg, f), tmpl) for f in self.fields}
+
+    def encode_rows(self, stamp_ns: np.ndarray, **values: np.ndarray) -> np.ndarray:
+        """The messages as rows of a byte matrix, shape (K, ``self.size``).
+
+        Parameters
+        ----------
+        stamp_ns : numpy.ndarray of int64, shape (K,)
+        **values : numpy.ndarray, shape (K, n)
+            One array per field of ``self.fields`` (rad, rad/s, N·m).
+
+        Raises
+        ------
+        FtcInputError
+            A stamp outside builtin_interfaces/Time's int32 seconds, a field missing or
+            of another shape.
+        """
+        k = np.asarray(stamp_ns).shape[0]
+        if set(values) != set(self.fields):
+            raise FtcInputError(f"BatchEncoder: expected the fields {self.fields}, got "
+                                f"{tuple(values)}")
+        block = np.tile(self.template, (k, 1))
+        block[:, 4:8], block[:, 8:12] = _stamp_bytes(stamp_ns)
+        n8 = 8 * self.n
+        for f in self.fields:
+            arr = np.ascontiguousarray(values[f], dtype="<f8")
+            if arr.shape != (k, self.n):
+                raise FtcInputError(f"JointState.{f}: expected shape {(k, self.n)}, got "
+                                    f"{arr.shape}")
+            off = self.offsets[f]
+            block[:, off:off + n8] = arr.view(np.uint8).reshape(k, n8)
+        return block
+
+    def encode(self, stamp_ns: np.ndarray, **values: np.ndarray) -> bytes:
+        """:meth:`encode_rows`, back to back: ``self.size`` bytes per message."""
+        return self.encode_rows(stamp_ns, **values).tobytes()
+
+
+def encode_clocks(stamp_ns: np.ndarray) -> np.ndarray:
+    """``rosgraph_msgs/msg/Clock`` messages as rows of a byte matrix, shape (K, 12)."""
+    k = np.asarray(stamp_ns).shape[0]
+    block = np.empty((k, 12), dtype=np.uint8)
+    block[:, 0:4] = np.frombuffer(ENCAPSULATION_LE, np.uint8)
+    block[:, 4:8], block[:, 8:12] = _stamp_bytes(stamp_ns)
+    return block
 
 
 # --------------------------------------------------------------------------- decoding

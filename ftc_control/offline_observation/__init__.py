@@ -20,7 +20,7 @@ from __future__ import annotations
 
 from ftc_control.offline_observation.bag_input import decode_joint_states, read_bag
 from ftc_control.offline_observation.bag_output import (COPY_TOPIC, ESTIMATE_TOPIC,
-                                                         BatchEncoder, write_estimates)
+                                                         write_estimates)
 from ftc_control.offline_observation.csv_input import CsvColumns, CsvLog, load_csv, read_csv
 from ftc_control.offline_observation.estimate import (ESTIMATORS, Estimates, Estimator,
                                                       ObserverSettings, Samples,
@@ -38,6 +38,6 @@ __all__ = [
     "ObserverSettings", "settings_from_values", "load_observer_settings",
     "Samples", "Estimator", "ESTIMATORS", "register_estimator", "estimator_for",
     "Estimates", "observe", "plan_summary",
-    "COPY_TOPIC", "ESTIMATE_TOPIC", "BatchEncoder", "write_estimates",
+    "COPY_TOPIC", "ESTIMATE_TOPIC", "write_estimates",
     "Outcome", "observe_file",
 ]

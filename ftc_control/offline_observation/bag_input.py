@@ -13,6 +13,7 @@ from typing import Callable, Sequence
 import numpy as np
 
 from ftc_control.errors import FtcBagError, FtcInputError
+from ftc_control.messages.joint_state import view_offset
 from ftc_control.offline_observation.log import JointLog
 
 __all__ = ["JOINT_STATE", "TORQUE_TOPIC", "decode_joint_states", "read_bag"]
@@ -23,12 +24,6 @@ JOINT_STATE = "sensor_msgs/msg/JointState"
 
 _BATCH = 50_000        # messages decoded per batch
 _MAX_TEMPLATES = 8     # layouts tried per message length before decoding one by one
-
-
-def _view_offset(arr: np.ndarray, buf: bytes) -> int:
-    """Byte offset of a frombuffer view ``arr`` inside ``buf``."""
-    return arr.__array_interface__["data"][0] - np.frombuffer(buf, np.uint8).__array_interface__[
-        "data"][0]
 
 
 def _columns_f64(block: np.ndarray, start: int, count: int) -> np.ndarray:
@@ -104,7 +99,7 @@ def decode_joint_states(datas: Sequence[bytes], joints: Sequence[str],
             for f in ("position", "velocity", "effort"):
                 arr = getattr(msg, f)
                 if arr.size:
-                    off = _view_offset(arr, buf)
+                    off = view_offset(arr, buf)
                     fixed[off:off + 8 * arr.size] = False
                     spans[f] = (off, arr.size)
             sub = block[todo]

@@ -8,17 +8,18 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
-from typing import Any, Mapping, Sequence
+from typing import Any, Hashable, Mapping, Sequence
 
 import numpy as np
 
-from ftc_control.core.simulation.scenario import (ScenarioFile, apply_overrides, config_dir,
-                                                  load_scenario, parse_scenario)
 from ftc_control.core.simulation.metrics import LATE_SHARE_LIMIT
-from ftc_control.core.simulation.closed_loop import simulate
+from ftc_control.core.simulation.scenario import ScenarioFile
 from ftc_control.report.data import RunData
 from ftc_control.report.figures import (comparison_figures, implicit_figure, run_figures,
                                         title_of)
+from ftc_control.report.studies import BOUNDARY_LAYERS, VERSIONS, implicit_pairs, other_rate
+from ftc_control.report.studies import plan as plan_studies
+from ftc_control.report.studies import start as start_studies
 
 #: The velocity estimate counts as converged once its error stays below this share of the
 #: reference's peak velocity.
@@ -37,52 +38,8 @@ def _fmt(x: Any, unit: str = "", digits: int = 3) -> str:
     return f"{x:.{digits}g}{(' ' + unit) if unit else ''}"
 
 
-def _sensitivity(sc: ScenarioFile, duration: float, overrides: list[str]) -> dict[str, Any]:
-    doc: dict[str, Any] = {}
-    for node, values in sc.params.items():
-        doc[node] = {"ros__parameters": dict(values)}
-    expanded = []
-    for item in overrides:  # a shared key is stored in every node's checked set
-        key = item.partition("=")[0]
-        if ":" in key:
-            expanded.append(item)
-        else:
-            expanded += [f"{node}:{item}" for node, values in sc.params.items() if key in values]
-    parsed = parse_scenario(apply_overrides(doc, expanded), sc.path)
-    return RunData.from_sim(simulate(parsed, duration)).metrics()
-
-
-def _with(sc: ScenarioFile, overrides: list[str]) -> ScenarioFile:
-    doc: dict[str, Any] = {node: {"ros__parameters": dict(values)}
-                           for node, values in sc.params.items()}
-    return parse_scenario(apply_overrides(doc, overrides), sc.path)
-
-
-def implicit_pairs(params: Mapping[str, ScenarioFile]) -> list[tuple[str, ScenarioFile,
-                                                                     ScenarioFile]]:
-    """(name, explicit, implicit) scenario pairs for the report's explicit-implicit section.
-
-    A scenario ``X`` pairs with the shipped ``X_implicit`` and ``X_implicit`` with ``X``
-    (from config/); each pair once.
-    """
-    out: list[tuple[str, ScenarioFile, ScenarioFile]] = []
-    seen = set()
-    for name, sc in params.items():
-        base = name[: -len("_implicit")] if name.endswith("_implicit") else name
-        if base in seen or sc.params["ftc_controller"]["law"] != "oftc":
-            continue
-        exp_path = config_dir() / f"{base}.yaml"
-        imp_path = config_dir() / f"{base}_implicit.yaml"
-        if not (exp_path.is_file() and imp_path.is_file()):
-            continue
-        explicit = sc if name == base else load_scenario(exp_path)
-        implicit = sc if name != base else load_scenario(imp_path)
-        out.append((base, explicit, implicit))
-        seen.add(base)
-    return out
-
-
-def _implicit_section(params: Mapping[str, ScenarioFile], outdir: Path, duration: float
+def _implicit_section(params: Mapping[str, ScenarioFile], outdir: Path, duration: float,
+                      studies: Mapping[tuple[Hashable, ...], RunData]
                       ) -> tuple[list[str], list[Path], dict[str, Any]]:
     """Section 5 of the report: explicit and implicit versions, 1 kHz and one period late."""
     pairs = implicit_pairs(params)
@@ -99,14 +56,8 @@ def _implicit_section(params: Mapping[str, ScenarioFile], outdir: Path, duration
           "|---|---|---|---|---|---|"]
     figs: list[tuple[str, dict[str, RunData]]] = []
     doc: dict[str, Any] = {}
-    for base, explicit, implicit in pairs:
-        runs: dict[str, RunData] = {}
-        for label, sc in (("explicit", explicit), ("implicit", implicit)):
-            for delay in (0, 1):
-                key = label if delay == 0 else f"{label}, delay 1"
-                sc_d = sc if delay == 0 else _with(sc, ["plant_simulator:command_delay=1"])
-                with np.errstate(all="ignore"):
-                    runs[key] = RunData.from_sim(simulate(sc_d, duration))
+    for base, _explicit, _implicit in pairs:
+        runs = {label: studies[("implicit", base, label)] for label, _ in VERSIONS}
         doc[base] = {}
         for key, run in runs.items():
             m = run.metrics()
@@ -188,7 +139,8 @@ def _payload_section(sens: Mapping[str, Any], duration: float) -> list[str]:
 def write_report(runs: Sequence[RunData], outdir: Path, *,
                  params: Mapping[str, ScenarioFile] | None = None, mode: str = "offline",
                  latency: Mapping[str, Mapping[str, float]] | None = None,
-                 sensitivity_duration: float = 3.0) -> list[Path]:
+                 sensitivity_duration: float = 3.0,
+                 studies: Mapping[tuple[Hashable, ...], RunData] | None = None) -> list[Path]:
     """Write ``metrics.json``, figures and ``report.md`` into ``outdir``; returns the files.
 
     Parameters
@@ -204,6 +156,10 @@ def write_report(runs: Sequence[RunData], outdir: Path, *,
         Measured loop latency (realtime demo).
     sensitivity_duration : float
         Simulated time of each sensitivity run (s).
+    studies : mapping, optional
+        The runs of :func:`ftc_control.report.studies.plan` for ``params`` and
+        ``sensitivity_duration``, by key, when the caller ran them (``ftc sim`` does, beside
+        its main run); default: run here.
     """
     outdir.mkdir(parents=True, exist_ok=True)
     files: list[Path] = []
@@ -214,32 +170,25 @@ def write_report(runs: Sequence[RunData], outdir: Path, *,
         files += comparison_figures(runs, outdir)
 
     sens: dict[str, dict[str, Any]] = {}
-    if params:
+    if params and studies is None:
+        studies = start_studies(plan_studies(params, sensitivity_duration)).results()
+    if params and studies is not None:
         for run in runs:
             sc = params.get(run.scenario)
             if sc is None:
                 continue
-            rate = float(sc.params["ftc_controller"]["rate_hz"])
-            other = 10000.0 if rate < 10000.0 else 1000.0
-            sub = int(sc.params["plant_simulator"]["substeps"])
-            plant_rate = rate * sub
-            sub_other = max(1, int(round(plant_rate / other)))
-            s: dict[str, Any] = {"rate_hz": rate, "other_rate_hz": other}
-            s["other_rate"] = _sensitivity(sc, sensitivity_duration,
-                                           [f"rate_hz={other}",
-                                            f"plant_simulator:substeps={sub_other}"])
-            s["same_rate"] = _sensitivity(sc, sensitivity_duration, [])
+            key = ("sensitivity", run.scenario)
+            s: dict[str, Any] = {"rate_hz": float(sc.params["ftc_controller"]["rate_hz"]),
+                                 "other_rate_hz": other_rate(sc)[0]}
+            s["other_rate"] = studies[key + ("other_rate",)].metrics()
+            s["same_rate"] = studies[key + ("same_rate",)].metrics()
             payload = sc.params["plant_simulator"].get("model.payload.link")
             if payload:   # what the unknown payload costs: the same run without it
-                s["no_payload"] = _sensitivity(sc, sensitivity_duration,
-                                               ["plant_simulator:model.payload.link=''"])
+                s["no_payload"] = studies[key + ("no_payload",)].metrics()
                 s["payload"] = {"link": payload,
                                 "mass_kg": sc.params["plant_simulator"]["model.payload.mass"]}
             if sc.params["ftc_controller"]["law"] == "oftc":
-                s["sat"] = {d: _sensitivity(sc, sensitivity_duration,
-                                            ["ftc_controller:switching=sat",
-                                             f"ftc_controller:boundary_layer={d}"])
-                            for d in (0.05, 0.5)}
+                s["sat"] = {d: studies[key + ("sat", d)].metrics() for d in BOUNDARY_LAYERS}
             sens[run.scenario] = s
     doc = {"scenarios": metrics, "mode": mode}
     if sens:
@@ -366,7 +315,8 @@ def write_report(runs: Sequence[RunData], outdir: Path, *,
     md += ["### 5. Explicit versus implicit discretization, at the control rate and with one "
            "period of delay", ""]
     if params:
-        text, extra, imp_doc = _implicit_section(params, outdir, sensitivity_duration)
+        text, extra, imp_doc = _implicit_section(params, outdir, sensitivity_duration,
+                                                 studies or {})
         md += text
         files += extra
         if imp_doc:

@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import random
+import re
 import struct
 
 import numpy as np
@@ -393,3 +394,60 @@ def test_peek_stamp_reads_only_the_header() -> None:
     assert peek_stamp(memoryview(data)) == -3 * 10**9 + 17
     assert peek_stamp(data[:11]) is None
     assert peek_stamp(b"\x00\x00" + data[2:]) is None          # big-endian CDR
+
+
+# --- batches -------------------------------------------------------------------------------
+
+ARM = [f"panda_joint{i}" for i in range(1, 8)]
+
+
+def _stamp(msg) -> int:
+    return msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+
+
+@pytest.mark.parametrize("fields", [("position",), ("position", "velocity"), ("effort",),
+                                    ("position", "velocity", "effort")])
+def test_batch_encoder_gives_the_messages_of_the_encoder_and_of_rclpy(fields):
+    from ftc_control.messages.joint_state import BatchEncoder
+
+    rng = np.random.default_rng(4)
+    stamps = np.array([0, 5, 10**9 + 7, -3, 2**40], dtype=np.int64)
+    values = {f: rng.standard_normal((5, 7)) for f in fields}
+    enc = BatchEncoder(ARM, fields, frame_id="base")
+    rows = enc.encode_rows(stamps, **values)
+    assert rows.shape == (5, enc.size)
+    one = JointStateEncoder(ARM, "base")
+    for k in range(5):
+        want = one.encode(int(stamps[k]), **{f: v[k] for f, v in values.items()})
+        assert rows[k].tobytes() == want
+        m = deserialize_message(rows[k].tobytes(), JointState)
+        assert _stamp(m) == stamps[k] and list(m.name) == ARM and m.header.frame_id == "base"
+        for f in ("position", "velocity", "effort"):
+            np.testing.assert_array_equal(getattr(m, f), values[f][k] if f in fields else [])
+    assert enc.encode(stamps, **values) == rows.tobytes()
+
+
+@pytest.mark.parametrize("bad, message", [
+    (dict(fields=("position", "speed")), "unknown fields ['speed']"),
+    (dict(values={"velocity": np.zeros((2, 7))}), "expected the fields ('position',)"),
+    (dict(values={"position": np.zeros((2, 6))}), "JointState.position: expected shape (2, 7)"),
+    (dict(stamps=np.array([2**31 * 10**9, 0])), "outside the int32 seconds"),
+])
+def test_batch_encoder_refuses_what_it_cannot_write(bad, message):
+    from ftc_control.messages.joint_state import BatchEncoder
+
+    with pytest.raises(FtcInputError, match=re.escape(message)):
+        enc = BatchEncoder(ARM, bad.get("fields", ("position",)))
+        enc.encode_rows(bad.get("stamps", np.zeros(2, dtype=np.int64)),
+                        **bad.get("values", {"position": np.zeros((2, 7))}))
+
+
+def test_clock_batches_equal_rclpy():
+    from ftc_control.messages.joint_state import encode_clocks
+
+    stamps = np.array([0, 1, 10**9 - 1, 123 * 10**9 + 456], dtype=np.int64)
+    rows = encode_clocks(stamps)
+    for k, s in enumerate(stamps):
+        assert rows[k].tobytes() == encode_clock(int(s))
+        m = deserialize_message(rows[k].tobytes(), Clock)
+        assert m.clock.sec * 10**9 + m.clock.nanosec == s

@@ -6,7 +6,7 @@ from pathlib import Path
 
 from ftc_control.cli.main import main
 from ftc_control.core.simulation.scenario import load_scenario, scenario_path
-from ftc_control.report.markdown import implicit_pairs
+from ftc_control.report.studies import implicit_pairs
 
 
 def test_pairs_go_both_ways_and_once() -> None:

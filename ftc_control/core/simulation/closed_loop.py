@@ -255,6 +255,11 @@ class SimResult:
 Measure = Callable[[int, int, np.ndarray], np.ndarray]
 
 
+def sample_count(scenario: ScenarioFile, duration: float) -> int:
+    """Samples of :func:`simulate` over ``duration`` seconds: ``round(duration · rate) + 1``."""
+    return int(round(duration * scenario.params["plant_simulator"]["rate_hz"])) + 1
+
+
 def simulate(scenario: ScenarioFile, duration: float, *,
              progress: Callable[[float], None] | None = None,
              measure: Measure | None = None) -> SimResult:
@@ -300,7 +305,7 @@ def simulate(scenario: ScenarioFile, duration: float, *,
         raise FtcParameterError("rate_hz", "plant and controller disagree on rate_hz")
 
     n = plant.q0.shape[0]
-    steps = int(round(duration * pp["rate_hz"])) + 1
+    steps = sample_count(scenario, duration)
     rec = {key: np.empty((steps, n)) for key in
            ("q", "v", "q_meas", "p1", "p2", "qd", "vd", "ad", "tau", "u")}
     stamps = np.empty(steps, dtype=np.int64)
