@@ -319,7 +319,7 @@ class VelocityObserver:
 
     def with_input(self, state: ObserverState, u: np.ndarray) -> ObserverState:
         """The same state with F̂ = ``u`` (rad/s², shape (n,)) held over the next interval."""
-        return state._replace(u=np.asarray(u, dtype=float))
+        return ObserverState(state.t, state.p1, state.p2, state.q, np.asarray(u, dtype=float))
 
     def step(self, state: ObserverState, t: float, q: np.ndarray) -> ObserverState:
         """Advance from ``state.t`` to the new sample ``(t, q)``.
@@ -333,7 +333,7 @@ class VelocityObserver:
         if not dt > 0.0:
             raise FtcInputError(f"observer: time must increase, got t = {t!r} after {state.t!r}")
         q = np.asarray(q, dtype=float)
-        if q.shape != state.q.shape or not np.all(np.isfinite(q)):
+        if q.shape != state.q.shape or not np.isfinite(q).all():
             raise FtcInputError(f"observer: expected {state.q.shape[0]} finite positions, "
                                 f"got {q.tolist()!r}")
         c = self.config

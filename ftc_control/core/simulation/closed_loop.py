@@ -308,6 +308,8 @@ def simulate(scenario: ScenarioFile, duration: float, *,
     steps = sample_count(scenario, duration)
     rec = {key: np.empty((steps, n)) for key in
            ("q", "v", "q_meas", "p1", "p2", "qd", "vd", "ad", "tau", "u")}
+    # one local name per record: the loop's bookkeeping is a good part of a step's cost
+    r_q, r_v, r_qm, r_p1, r_p2, r_qd, r_vd, r_ad, r_tau, r_u = rec.values()
     stamps = np.empty(steps, dtype=np.int64)
     tau_cmd = np.empty((steps, n))
     state = plant.init()
@@ -332,10 +334,16 @@ def simulate(scenario: ScenarioFile, duration: float, *,
         applied = pending.popleft()
         tau_cmd[k] = tau
         stamps[k] = state.stamp_ns
-        for key, val in (("q", state.q), ("v", state.v), ("q_meas", qm), ("p1", obs.p1),
-                         ("p2", obs.p2), ("qd", qd), ("vd", vd), ("ad", ad), ("tau", applied),
-                         ("u", u)):
-            rec[key][k] = val
+        r_q[k] = state.q
+        r_v[k] = state.v
+        r_qm[k] = qm
+        r_p1[k] = obs.p1
+        r_p2[k] = obs.p2
+        r_qd[k] = qd
+        r_vd[k] = vd
+        r_ad[k] = ad
+        r_tau[k] = applied
+        r_u[k] = u
         if k + 1 < steps:
             state = plant.step(state, applied)
         if progress is not None and (k % every == 0 or k + 1 == steps):
