@@ -147,6 +147,13 @@ def run_case(a: argparse.Namespace, case: str) -> None:
                 for _ in r.messages(["/joint_states"]):
                     pass
 
+        def rosbags_read() -> None:
+            from rosbags.rosbag2 import Reader
+
+            with Reader(bag) as r:
+                for _ in r.messages([c for c in r.connections if c.topic == "/joint_states"]):
+                    pass
+
         msg = b"\x00" * 184  # the size of a 7-joint message with position and velocity
 
         def raw_write(writer=OfflineBagWriter) -> None:
@@ -156,6 +163,19 @@ def run_case(a: argparse.Namespace, case: str) -> None:
                 for k in range(n):
                     w.write("/a", k, msg)
                     w.write("/b", k, msg)
+
+        def rosbags_write() -> None:
+            from rosbags.rosbag2 import StoragePlugin, Writer
+
+            from ftc_control.bags import msgdefs
+
+            kind = "sensor_msgs/msg/JointState"
+            with Writer(out(), version=9, storage_plugin=StoragePlugin.MCAP) as w:
+                ca, cb = (w.add_connection(t, kind, msgdef=msgdefs.message_definition(kind),
+                                           rihs01=msgdefs.type_hash(kind)) for t in ("/a", "/b"))
+                for k in range(n):
+                    w.write(ca, k, msg)
+                    w.write(cb, k, msg)
 
         def cold() -> None:
             import subprocess
@@ -177,8 +197,10 @@ def run_case(a: argparse.Namespace, case: str) -> None:
             ("stage write_estimates (encode + write 2 msgs/sample)",
              best(lambda: off.write_estimates(out(), settings.joints, log, est.samples,
                                               est.p1, est.p2), a.repeat)),
-            ("floor: BagReader.messages only", best(raw_read, a.repeat)),
-            ("floor: OfflineBagWriter.write only (2 msgs/sample)", best(raw_write, a.repeat)),
+            ("floor: rosbags Reader.messages only", best(rosbags_read, a.repeat)),
+            ("BagReader.messages only", best(raw_read, a.repeat)),
+            ("floor: rosbags Writer.write only (2 msgs/sample)", best(rosbags_write, a.repeat)),
+            ("OfflineBagWriter.write only (2 msgs/sample)", best(raw_write, a.repeat)),
             ("floor: BagWriter.write (mcap) only (2 msgs/sample)",
              best(lambda: raw_write(BagWriter), a.repeat)),
         ]
@@ -190,9 +212,16 @@ def run_case(a: argparse.Namespace, case: str) -> None:
         e2e_t = rows[1][1]
         for name, t in rows:
             print(f"{name:52s} {t:9.3f} {n / t:12,.0f} {t / e2e_t:7.2f}")
-        print(f"target >= 100,000 samples/s end to end: "
+        print(f"target >= 100,000 samples/s end to end (issue 14): "
               f"{'met' if n / e2e_t >= 100_000 else 'NOT met'}; with --no-copy: "
               f"{'met' if n / rows[2][1] >= 100_000 else 'NOT met'}")
+        # issue 20: >= 0.8x the libraries' floor for the same messages (read N, write 2N or,
+        # with --no-copy, N): rosbags' reader loop plus rosbags' writer loop
+        t_read, t_write = rows[6][1], rows[8][1]
+        for label, t, floor in (("ftc observe", e2e_t, t_read + t_write),
+                                ("ftc observe --no-copy", rows[2][1], t_read + t_write / 2)):
+            print(f"target: {label} >= 0.8x the floor of rosbags' reader + writer "
+                  f"({floor:.3f} s): {floor / t:.2f}x, {'met' if floor / t >= 0.8 else 'NOT met'}")
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
 

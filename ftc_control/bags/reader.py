@@ -30,10 +30,12 @@ definitions, completed by the ROS 2 Jazzy types.
 """
 from __future__ import annotations
 
+import gc
 import heapq
 import warnings
+from contextlib import contextmanager
 from dataclasses import dataclass
-from itertools import accumulate
+from itertools import accumulate, islice
 from operator import attrgetter, itemgetter
 from pathlib import Path
 from typing import Any, Callable, Iterable, Iterator, NamedTuple
@@ -47,6 +49,24 @@ from ftc_control.errors import FtcBagError
 MCAP_SUFFIX, DB3_SUFFIX, ROS1_SUFFIX = ".mcap", ".db3", ".bag"
 _NEVER = 2**63 - 1
 _TUPLE = itemgetter(0, 1, 2, 4)  # BagMessage -> (topic, msgtype, log_time_ns, data)
+
+
+@contextmanager
+def gc_paused() -> Iterator[None]:
+    """No cyclic garbage collection in the block (reference counting still frees).
+
+    Building a batch keeps tens of thousands of new objects alive (a tuple and the bytes of
+    each message), and the collector would walk them again and again: 40 % of a batched read
+    here (``bench/bench_ftc_observe.py``). Messages make no reference cycles. Writers of
+    whole bags use it too.
+    """
+    enabled = gc.isenabled()
+    gc.disable()
+    try:
+        yield
+    finally:
+        if enabled:
+            gc.enable()
 
 
 class BagWarning(UserWarning):
@@ -133,6 +153,23 @@ class _Rosbag2Source:
         types = {t.name: t.msgtype for t in self.topics.values()}
         for c, log, data in self.reader.messages(conns, start=start_ns):
             yield BagMessage(c.topic, types[c.topic], log, log, data)
+
+    def batches(self, wanted: set[str] | None, size: int
+                ) -> Iterator[tuple[list[str], tuple[int, ...], tuple[bytes, ...]]]:
+        """``(topics, log times, data)`` of up to ``size`` messages at a time, straight from
+        rosbags' reader (no object per message: see :meth:`BagReader.batches`)."""
+        conns = [c for c in self.reader.connections if wanted is None or c.topic in wanted]
+        if not conns:
+            return
+        it = self.reader.messages(conns)
+        while True:
+            with gc_paused():
+                chunk = list(islice(it, size))
+                if not chunk:
+                    return
+                cs, logs, datas = zip(*chunk)
+                topics = [c.topic for c in cs]
+            yield topics, logs, datas
 
     def close(self) -> None:
         if self.reader.is_open:
@@ -656,6 +693,30 @@ class BagReader:
             yield from streams[0]
         else:
             yield from heapq.merge(*streams, key=attrgetter("log_time_ns"))
+
+    def batches(self, topics: Iterable[str] | None = None, size: int = 50_000
+                ) -> Iterator[tuple[list[str], tuple[int, ...], tuple[bytes, ...]]]:
+        """The messages of :meth:`messages` in batches: ``(topics, log times, data)`` of up
+        to ``size`` messages each, in log-time order.
+
+        For reading whole topics into arrays (``ftc observe``): a bag of one rosbag2 storage
+        file hands rosbags' messages on in batches, without an object per message, which
+        brings the read close to rosbags' own loop (``bench/bench_ftc_observe.py``); other
+        bags go through :meth:`entries`.
+        """
+        wanted = None if topics is None else set(topics)
+        if len(self._sources) == 1 and isinstance(self._sources[0], _Rosbag2Source):
+            yield from self._sources[0].batches(wanted, size)
+            return
+        it = self.entries(wanted)
+        while True:
+            with gc_paused():
+                chunk = list(islice(it, size))
+                if not chunk:
+                    return
+                batch = ([m.topic for m in chunk], tuple(m.log_time_ns for m in chunk),
+                         tuple(m.data for m in chunk))
+            yield batch
 
     # ---------------------------------------------------------------- decoding
     @property

@@ -37,6 +37,7 @@ import yaml
 from ftc_control import __version__
 from ftc_control.bags import msgdefs
 from ftc_control.bags.qos import default_profile, dump_profiles, normalize_profiles
+from ftc_control.bags.reader import gc_paused
 from ftc_control.errors import FtcBagError, FtcParameterError
 
 #: Library string written into each MCAP header.
@@ -357,16 +358,23 @@ class BagWriter:
             raise FtcBagError(f"bag '{self.path}': topics {missing} were not added "
                               "(call add_topic first)")
         k_n = int(np.asarray(log_time_ns).shape[0])
-        blobs = []
         for topic, block in zip(topics, rows):
             if block.ndim != 2 or block.shape[0] != k_n or block.dtype != np.uint8:
                 raise FtcBagError(f"bag '{self.path}': messages of '{topic}': expected a "
                                   f"uint8 matrix of {k_n} rows, got {block.dtype} "
                                   f"{block.shape}")
-            data = np.ascontiguousarray(block).tobytes()
-            size = block.shape[1]
-            blobs.append([data[i:i + size] for i in range(0, len(data), size)])
         entries = [self._topics[t] for t in topics]
+        with gc_paused():
+            blobs = []
+            for block in rows:
+                data = np.ascontiguousarray(block).tobytes()
+                size = block.shape[1]
+                blobs.append([data[i:i + size] for i in range(0, len(data), size)])
+            self._write_samples(entries, log_time_ns, blobs)
+
+    def _write_samples(self, entries: list[_Topic], log_time_ns: np.ndarray,
+                       blobs: list[list[bytes]]) -> None:
+        k_n = len(blobs[0]) if blobs else 0
         add = self._mcap.add_message
         channels = [e.channel for e in entries]
         m = len(entries)

@@ -188,18 +188,19 @@ def read_bag(path: str | Path, topic: str, joints: Sequence[str], *, torque: boo
                 tdatas.clear()
                 tlogs.clear()
 
-        for name, _type, log, data in bag.messages(wanted):
-            if name == topic:
-                datas.append(data)
-                logs.append(log)
+        for names, log_times, batch in bag.batches(wanted, _BATCH):
+            if use_tau:
+                mine = [name == topic for name in names]
+                for keep, out_d, out_l in ((True, datas, logs), (False, tdatas, tlogs)):
+                    out_d.extend(d for d, m in zip(batch, mine) if m is keep)
+                    out_l.extend(lt for lt, m in zip(log_times, mine) if m is keep)
             else:
-                tdatas.append(data)
-                tlogs.append(log)
-            seen += 1
-            if len(datas) >= _BATCH or len(tdatas) >= _BATCH:
-                flush()
-                if progress is not None and total:
-                    progress(min(1.0, seen / total))
+                datas.extend(batch)
+                logs.extend(log_times)
+            seen += len(batch)
+            flush()
+            if progress is not None and total:
+                progress(min(1.0, seen / total))
         flush()
     if not parts:
         raise FtcInputError(f"bag '{path}': topic '{topic}' has no messages")

@@ -64,6 +64,7 @@ def write_estimates(path: str | Path, joints: Sequence[str], log: JointLog,
     (copies, estimates) : (int, int)
         Messages written on ``/joint_states`` and on ``/velocity_observer/joint_states``.
     """
+    from ftc_control.bags.reader import gc_paused
     from ftc_control.bags.writer import OfflineBagWriter
 
     path = Path(path)
@@ -79,7 +80,7 @@ def write_estimates(path: str | Path, joints: Sequence[str], log: JointLog,
     copies = 0
     writer = OfflineBagWriter(path, compression=compression)
     try:
-        with writer as bag:
+        with writer as bag, gc_paused():
             if copy:
                 bag.add_topic(COPY_TOPIC, JOINT_STATE)
             bag.add_topic(ESTIMATE_TOPIC, JOINT_STATE)
