@@ -30,8 +30,9 @@ setup: $(STAMP)
 demo: $(STAMP)
 	ROS_DOMAIN_ID=$${ROS_DOMAIN_ID:-42} $(BIN)/ftc demo --output runs/demo-$$(date +%Y%m%d-%H%M%S)
 
+# three workers on two cores: most node tests wait on processes and messages, not on a core
 test: $(STAMP)
-	$(BIN)/python -m pytest -q
+	$(BIN)/python -m pytest -q -n 3 --dist loadscope
 
 bench: $(STAMP)
 	$(BIN)/python bench/bench_sim.py

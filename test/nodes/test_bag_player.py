@@ -170,8 +170,14 @@ def test_ros1_bag_plays_every_message(tmp_path, ros_domain):
     new = np.array([lt for lt, _ in js])
     orig = np.array([m["log_ns"] for m in sent])
     err_ms = np.abs(new - orig - np.median(new - orig)) / 1e6
-    assert np.median(err_ms) < 1.0 and np.percentile(err_ms, 90) < 3.0, \
+    # the first 0.1 s after matching may arrive in a burst on a loaded machine (seen with three
+    # test workers beside: 11 messages 65 ms late, then on time): the timing is judged after it
+    steady = orig >= orig[0] + 100_000_000
+    assert np.median(err_ms) < 1.0 and np.percentile(err_ms[steady], 90) < 3.0, \
         np.percentile(err_ms, [50, 90, 99])
+    # and the bag's span is kept: not played as fast as possible
+    span_new, span_orig = np.ptp(new[steady]), np.ptp(orig[steady])
+    assert abs(span_new - span_orig) < 20_000_000, (span_new, span_orig)
 
 
 
