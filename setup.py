@@ -33,7 +33,7 @@ setup(
             "ftc_controller = ftc_control.nodes.ftc_controller:main",
             "bag_recorder = ftc_control.nodes.bag_recorder:main",
             "bag_player = ftc_control.nodes.bag_player:main",
-            "ftc = ftc_control.cli.main:main",
+            "ftc = ftc_control.cli.main:console",
         ],
     },
 )
