@@ -30,9 +30,11 @@ setup: $(STAMP)
 demo: $(STAMP)
 	ROS_DOMAIN_ID=$${ROS_DOMAIN_ID:-42} $(BIN)/ftc demo --output runs/demo-$$(date +%Y%m%d-%H%M%S)
 
-# three workers on two cores: most node tests wait on processes and messages, not on a core
+# Three workers on two cores (most node tests wait on processes and messages, not on a core),
+# a module to a worker; then, alone, the tests that time the wall clock (marker wallclock).
 test: $(STAMP)
-	$(BIN)/python -m pytest -q -n 3 --dist loadscope
+	$(BIN)/python -m pytest -q -n 3 --dist loadscope -m "not wallclock"
+	$(BIN)/python -m pytest -q -m wallclock
 
 bench: $(STAMP)
 	$(BIN)/python bench/bench_sim.py

@@ -68,6 +68,23 @@ class Probe:
             time.sleep(0.02)
         return False
 
+    def settle(self, quiet: float = 0.5, timeout: float = 15.0) -> bool:
+        """Wait until nothing new has arrived for ``quiet`` seconds: on a loaded machine the
+        probe may still be working through what the graph sent when the plant ended."""
+        deadline = time.monotonic() + timeout
+        with self.lock:
+            last = dict(self.count)
+        since = time.monotonic()
+        while time.monotonic() < deadline:
+            time.sleep(0.05)
+            with self.lock:
+                now = dict(self.count)
+            if now != last:
+                last, since = now, time.monotonic()
+            elif time.monotonic() - since >= quiet:
+                return True
+        return False
+
     def wait_matched(self, topics: list[str], timeout: float) -> bool:
         """Wait until the probe's subscriptions to ``topics`` see a publisher."""
         deadline = time.monotonic() + timeout

@@ -104,6 +104,7 @@ def test_play_then_record_gives_same_messages_and_timing(tmp_path, ros_domain):
     assert abs((new[-1] - new[0]) - (orig[-1] - orig[0])) / 1e6 < 20
 
 
+@pytest.mark.wallclock
 def test_talker_bag_plays_with_remap_and_rate(testbags_dir, tmp_path, ros_domain):
     out = tmp_path / "talker_again"
     rec = run(ros_domain, "bag_recorder", "-o", str(out), "/topic", "/played/rosout",
@@ -132,6 +133,7 @@ def testbags_dir(shared_data):
     return path
 
 
+@pytest.mark.wallclock
 def test_ros1_bag_plays_every_message(tmp_path, ros_domain):
     """A ROS 1 .bag plays directly: every JointState arrives as the ROS 2 message it was
     (read back from the re-recorded bag by rosbags), with its timing; the latched topic is

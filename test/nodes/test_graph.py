@@ -90,6 +90,25 @@ def test_lockstep_equals_offline_simulation(scenario: str, delay: int, ros_env: 
                                atol=1e-9)
 
 
+def skip_if_late(log: str) -> None:
+    """Skip, naming the late share, when the plant's realtime loop did not keep its rate.
+
+    The claims are about a loop that keeps 1 kHz. A late period runs on an older torque (up
+    to several periods older: p99 4 ms on a slow machine), which costs accuracy: on a machine
+    running 40-45 % late the implicit law's live error was within 1.5x in three CI runs and
+    3.3x / 1.7x in a fourth; ftc_state's peak error after 1 s was 0.043 rad beside two busy
+    test workers. ftc demo and the report tell users of such runs that they did not keep the
+    rate, by the same limit.
+    """
+    late = re.search(r"loop latency p50 ([0-9.]+) ms, p99 ([0-9.]+) ms, late periods "
+                     r"([0-9.]+) %", log)
+    assert late, log[-2000:]
+    if float(late.group(3)) > 100 * LATE_SHARE_LIMIT:
+        pytest.skip(f"this machine did not keep the 1 kHz loop: late periods "
+                    f"{late.group(3)} %, p50 {late.group(1)} ms, p99 {late.group(2)} ms")
+
+
+@pytest.mark.wallclock
 def test_realtime_mode_converges(ros_env: dict, tmp_path: Path) -> None:
     """ftc_state (exact model, measured velocity) on the wall clock at 1 kHz."""
     params = scenario_path("ftc_state")
@@ -101,6 +120,7 @@ def test_realtime_mode_converges(ros_env: dict, tmp_path: Path) -> None:
                                    "plant_simulator": rt + ["-p", "max_duration:=3.0"]})
             status = graph.wait("plant_simulator", timeout=60)
             assert status == 0, graph.nodes["plant_simulator"].tail()
+            assert probe.settle()   # what the controller sent before it is stopped
             log = graph.nodes["plant_simulator"].log_path.read_text()
             codes = graph.stop()
         assert set(codes.values()) == {0}
@@ -111,11 +131,12 @@ def test_realtime_mode_converges(ros_env: dict, tmp_path: Path) -> None:
     common, iq, ir = np.intersect1d(ts, rs, return_indices=True)
     t = common * 1e-9
     err = np.abs(q[iq] - qd[ir])
-    assert t[-1] > 2.5
+    assert t[-1] > 2.5, (ts[-1] * 1e-9, rs[-1] * 1e-9, ts.size, rs.size, t.size)
+    skip_if_late(log)
     assert err[t > 1.0].max() < 0.02, err[t > 1.0].max(axis=0)
-    assert "loop latency p50" in log
 
 
+@pytest.mark.wallclock
 def test_implicit_scenario_in_realtime_tracks_as_in_lockstep(ros_env: dict,
                                                              tmp_path: Path) -> None:
     """config/oftc1_implicit.yaml on the wall clock at 1 kHz: the RMS tracking error over
@@ -130,6 +151,7 @@ def test_implicit_scenario_in_realtime_tracks_as_in_lockstep(ros_env: dict,
                                    "plant_simulator": rt + ["-p", f"max_duration:={duration}"]})
             status = graph.wait("plant_simulator", timeout=60)
             assert status == 0, graph.nodes["plant_simulator"].tail()
+            assert probe.settle()   # what the controller sent before it is stopped
             log = graph.nodes["plant_simulator"].log_path.read_text()
             codes = graph.stop()
         assert set(codes.values()) == {0}
@@ -137,17 +159,7 @@ def test_implicit_scenario_in_realtime_tracks_as_in_lockstep(ros_env: dict,
         probe.close()
     ts, q = probe.arrays("/plant/ground_truth", "position")
     assert ts.size > 0 and np.all(np.isfinite(q))
-    late = re.search(r"loop latency p50 ([0-9.]+) ms, p99 ([0-9.]+) ms, late periods "
-                     r"([0-9.]+) %", log)
-    assert late, log[-2000:]
-    if float(late.group(3)) > 100 * LATE_SHARE_LIMIT:
-        # the claim is about a loop that keeps 1 kHz. A late period runs on an older torque
-        # (up to several periods older: p99 4 ms on a slow machine), which costs the implicit
-        # law accuracy: on a machine running 40-45 % late the live error was within 1.5x in
-        # three CI runs and 3.3x / 1.7x in a fourth. ftc demo and the report tell users of
-        # such runs that they did not keep the rate, by the same limit.
-        pytest.skip(f"this machine did not keep the 1 kHz loop: late periods "
-                    f"{late.group(3)} %, p50 {late.group(1)} ms, p99 {late.group(2)} ms")
+    skip_if_late(log)
     rs, qd = probe.arrays("/ftc_controller/reference", "position")
     common, iq, ir = np.intersect1d(ts, rs, return_indices=True)
     t = common * 1e-9

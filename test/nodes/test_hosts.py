@@ -102,6 +102,7 @@ def test_lockstep_across_hosts_equals_ftc_sim(hosts: Hosts, ros_domain: int, tmp
     assert "nothing missed" in log, log[-2000:]
 
 
+@pytest.mark.wallclock
 @needs_hosts
 def test_a_cut_link_stops_the_arm_safely_and_the_loop_resumes(hosts: Hosts, ros_domain: int,
                                                              tmp_path: Path) -> None:

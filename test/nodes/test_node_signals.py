@@ -145,6 +145,7 @@ SIGNAL_NODES: dict[str, tuple[str, list[str], bool]] = {
 IDLE_CPU_SHARE = 0.20
 
 
+@pytest.mark.wallclock
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
 def test_signal_ends_each_node_within_2_s_with_status_0(sig: int, ros_env: dict[str, str],
                                                         tmp_path: Path) -> None:

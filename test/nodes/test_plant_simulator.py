@@ -194,6 +194,7 @@ RATE_HZ = 200.0
 TIMEOUT = 0.1
 
 
+@pytest.mark.wallclock
 @pytest.mark.parametrize("behavior", ["zero", "hold", "damp"])
 def test_realtime_command_timeout_applies_the_safe_stop(ros_domain: int, tmp_path: Path,
                                                         behavior: str) -> None:
@@ -274,6 +275,7 @@ def test_realtime_command_timeout_applies_the_safe_stop(ros_domain: int, tmp_pat
         rig.close()
 
 
+@pytest.mark.wallclock
 @pytest.mark.parametrize("wait", [True, False])
 def test_realtime_clock_starts_at_the_first_answer(ros_domain: int, tmp_path: Path,
                                                    wait: bool) -> None:
