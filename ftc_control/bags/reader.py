@@ -154,14 +154,15 @@ class _Rosbag2Source:
         for c, log, data in self.reader.messages(conns, start=start_ns):
             yield BagMessage(c.topic, types[c.topic], log, log, data)
 
-    def batches(self, wanted: set[str] | None, size: int
+    def batches(self, wanted: set[str] | None, size: int, start_ns: int | None,
+                stop_ns: int | None
                 ) -> Iterator[tuple[list[str], tuple[int, ...], tuple[bytes, ...]]]:
         """``(topics, log times, data)`` of up to ``size`` messages at a time, straight from
         rosbags' reader (no object per message: see :meth:`BagReader.batches`)."""
         conns = [c for c in self.reader.connections if wanted is None or c.topic in wanted]
         if not conns:
             return
-        it = self.reader.messages(conns)
+        it = self.reader.messages(conns, start=start_ns, stop=stop_ns)
         while True:
             with gc_paused():
                 chunk = list(islice(it, size))
@@ -694,10 +695,17 @@ class BagReader:
         else:
             yield from heapq.merge(*streams, key=attrgetter("log_time_ns"))
 
-    def batches(self, topics: Iterable[str] | None = None, size: int = 50_000
+    @property
+    def spans_by_time(self) -> bool:
+        """Whether :meth:`batches` reads a span of log time without the rest of the bag (one
+        rosbag2 storage file, read through its chunk index)."""
+        return len(self._sources) == 1 and isinstance(self._sources[0], _Rosbag2Source)
+
+    def batches(self, topics: Iterable[str] | None = None, size: int = 50_000, *,
+                start_ns: int | None = None, stop_ns: int | None = None
                 ) -> Iterator[tuple[list[str], tuple[int, ...], tuple[bytes, ...]]]:
         """The messages of :meth:`messages` in batches: ``(topics, log times, data)`` of up
-        to ``size`` messages each, in log-time order.
+        to ``size`` messages each, in log-time order, ``start_ns <= log time < stop_ns``.
 
         For reading whole topics into arrays (``ftc observe``): a bag of one rosbag2 storage
         file hands rosbags' messages on in batches, without an object per message, which
@@ -705,10 +713,13 @@ class BagReader:
         bags go through :meth:`entries`.
         """
         wanted = None if topics is None else set(topics)
-        if len(self._sources) == 1 and isinstance(self._sources[0], _Rosbag2Source):
-            yield from self._sources[0].batches(wanted, size)
+        if self.spans_by_time:
+            source = self._sources[0]
+            assert isinstance(source, _Rosbag2Source)
+            yield from source.batches(wanted, size, start_ns, stop_ns)
             return
-        it = self.entries(wanted)
+        it = (m for m in self.entries(wanted, start_ns)
+              if stop_ns is None or m.log_time_ns < stop_ns)
         while True:
             with gc_paused():
                 chunk = list(islice(it, size))

@@ -14,6 +14,7 @@ from ftc_control.cli.progress import Progress
 from ftc_control.core.simulation.scenario import ScenarioFile, load_scenario_with
 from ftc_control.core.simulation.closed_loop import SimResult, simulate
 from ftc_control.errors import FtcBagError
+from ftc_control.processes import Forked
 
 #: Topics of CONTRACT.md and their types.
 TOPICS = {
@@ -116,7 +117,6 @@ def run(args: argparse.Namespace) -> int:
     The report's offline studies run in worker processes beside the closed loop, the bag is
     written by a forked child beside the figures, and each stage's time is said at the end.
     """
-    from ftc_control.cli.background import Forked
     from ftc_control.cli.progress import Stages
     from ftc_control.report import studies as ST
     from ftc_control.report.data import RunData

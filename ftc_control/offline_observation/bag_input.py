@@ -7,6 +7,7 @@ matrix and their stamps and arrays are read as columns; other messages go throug
 """
 from __future__ import annotations
 
+import os
 from pathlib import Path
 from typing import Callable, Sequence
 
@@ -119,6 +120,54 @@ def decode_joint_states(datas: Sequence[bytes], joints: Sequence[str],
     return stamp, out
 
 
+#: Bags with at least this many messages to read are read in two halves at once.
+PARALLEL_ABOVE = 40_000
+
+_Parts = list[tuple[np.ndarray, np.ndarray, list[np.ndarray]]]
+
+
+class _Span:
+    """Reading the joint states (and torques) of a bag between two log times, decoded."""
+
+    def __init__(self, path: Path, topic: str, joints: tuple[str, ...], use_tau: bool) -> None:
+        self.path, self.topic, self.joints, self.use_tau = path, topic, joints, use_tau
+
+    def read(self, start_ns: int | None, stop_ns: int | None,
+             progress: Callable[[float], None] | None, total: int) -> tuple[_Parts, _Parts]:
+        """(joint-state parts, torque parts) of the messages with ``start_ns <= log time <
+        stop_ns``: per batch (log times, stamps, arrays of position, velocity, effort)."""
+        from ftc_control.bags.reader import BagReader
+
+        topic, joints = self.topic, self.joints
+        wanted = [topic] + ([TORQUE_TOPIC] if self.use_tau else [])
+        parts: _Parts = []
+        tau_parts: _Parts = []
+        seen = 0
+        with BagReader(self.path) as bag:
+            for names, log_times, batch in bag.batches(wanted, _BATCH, start_ns=start_ns,
+                                                      stop_ns=stop_ns):
+                if self.use_tau:
+                    mine = [name == topic for name in names]
+                    out = ((True, parts, topic, ("position", "velocity", "effort")),
+                           (False, tau_parts, TORQUE_TOPIC, ("effort",)))
+                else:
+                    mine = None
+                    out = ((True, parts, topic, ("position", "velocity", "effort")),)
+                for keep, into, name, fields in out:
+                    datas = batch if mine is None else [d for d, m in zip(batch, mine)
+                                                        if m is keep]
+                    logs = log_times if mine is None else [lt for lt, m in zip(log_times, mine)
+                                                           if m is keep]
+                    if datas:
+                        st, arrs = decode_joint_states(datas, joints, fields,
+                                                       what=f"topic {name}")
+                        into.append((np.array(logs, dtype=np.int64), st, arrs))
+                seen += len(batch)
+                if progress is not None and total:
+                    progress(min(1.0, seen / total))
+        return parts, tau_parts
+
+
 def read_bag(path: str | Path, topic: str, joints: Sequence[str], *, torque: bool = False,
              progress: Callable[[float], None] | None = None) -> JointLog:
     """Read the joint states of ``topic`` (and the torques, if asked) from a bag.
@@ -165,43 +214,27 @@ def read_bag(path: str | Path, topic: str, joints: Sequence[str], *, torque: boo
                               f"expected {JOINT_STATE}")
         use_tau = torque and TORQUE_TOPIC in info and info[TORQUE_TOPIC].msgtype == JOINT_STATE
         total = info[topic].count + (info[TORQUE_TOPIC].count if use_tau else 0)
-        wanted = [topic] + ([TORQUE_TOPIC] if use_tau else [])
-        parts: list[tuple[np.ndarray, np.ndarray, list[np.ndarray]]] = []
-        tau_parts: list[tuple[np.ndarray, np.ndarray, list[np.ndarray]]] = []
-        datas: list[bytes] = []
-        logs: list[int] = []
-        tdatas: list[bytes] = []
-        tlogs: list[int] = []
-        seen = 0
+        # a large bag of one rosbag2 storage file: a forked child reads its second half
+        mid = (bag.start_ns + bag.end_ns) // 2 \
+            if (total >= PARALLEL_ABOVE and bag.spans_by_time and (os.cpu_count() or 1) > 1) \
+            else None
+    span = _Span(path, topic, tuple(joints), use_tau)
+    if mid is None:
+        parts, tau_parts = span.read(None, None, progress, total)
+    else:
+        from ftc_control.processes import Forked
 
-        def flush() -> None:
-            if datas:
-                st, arrs = decode_joint_states(datas, joints, ("position", "velocity", "effort"),
-                                               what=f"topic {topic}")
-                parts.append((np.array(logs, dtype=np.int64), st, arrs))
-                datas.clear()
-                logs.clear()
-            if tdatas:
-                st, arrs = decode_joint_states(tdatas, joints, ("effort",),
-                                               what=f"topic {TORQUE_TOPIC}")
-                tau_parts.append((np.array(tlogs, dtype=np.int64), st, arrs))
-                tdatas.clear()
-                tlogs.clear()
-
-        for names, log_times, batch in bag.batches(wanted, _BATCH):
-            if use_tau:
-                mine = [name == topic for name in names]
-                for keep, out_d, out_l in ((True, datas, logs), (False, tdatas, tlogs)):
-                    out_d.extend(d for d, m in zip(batch, mine) if m is keep)
-                    out_l.extend(lt for lt, m in zip(log_times, mine) if m is keep)
-            else:
-                datas.extend(batch)
-                logs.extend(log_times)
-            seen += len(batch)
-            flush()
-            if progress is not None and total:
-                progress(min(1.0, seen / total))
-        flush()
+        child = Forked(f"reading the second half of '{path}'", span.read, mid, None, None,
+                       total)
+        try:
+            parts, tau_parts = span.read(None, mid, progress, total)
+            more, tau_more = child.result()
+        finally:
+            child.stop()
+        parts += more
+        tau_parts += tau_more
+        if progress is not None:
+            progress(1.0)
     if not parts:
         raise FtcInputError(f"bag '{path}': topic '{topic}' has no messages")
     log_ns = np.concatenate([p[0] for p in parts])

@@ -82,3 +82,53 @@ def test_read_bag_gives_efforts_beside_positions(tmp_path):
     assert log.v is None and log.tau is None
     np.testing.assert_array_equal(log.stamp_ns, stamps)
     np.testing.assert_allclose(log.t, (stamps - stamps[0]) * 1e-9, rtol=0, atol=0)
+
+
+def _lockstep_bag(path, n: int, bad_at: int | None = None) -> None:
+    """/joint_states and /ftc_controller/torque at the same log times, 1 kHz; many messages on
+    one log time at the bag's middle (where a parallel read splits)."""
+    rng = np.random.default_rng(5)
+    with BagWriter(path) as bag:
+        bag.add_topic("/joint_states", "sensor_msgs/msg/JointState")
+        bag.add_topic("/ftc_controller/torque", "sensor_msgs/msg/JointState")
+        for k in range(n):
+            log = 10**9 + (min(k, n // 2) if abs(k - n // 2) < 7 else k) * 10**6
+            q = rng.standard_normal(7)
+            data = _rosbags_joint_state(k * 10**6, "", ARM, q, 2 * q)
+            if k == bad_at:
+                data = data[:30]                       # cut: malformed
+            bag.write("/joint_states", log, data)
+            bag.write("/ftc_controller/torque", log,
+                      _rosbags_joint_state(k * 10**6, "", ARM, [], [], 3 * q))
+
+
+def test_a_large_bag_read_in_two_halves_at_once_is_the_bag_read_in_one(tmp_path, monkeypatch):
+    """A forked child reads the second half of the log time: every message once, in order,
+    the same arrays as one reader, torques included."""
+    import ftc_control.offline_observation.bag_input as BI
+
+    path = tmp_path / "lock"
+    _lockstep_bag(path, 3001)
+    monkeypatch.setattr(BI, "PARALLEL_ABOVE", 10**9)
+    one = read_bag(path, "/joint_states", _wanted(), torque=True)
+    monkeypatch.setattr(BI, "PARALLEL_ABOVE", 100)
+    seen = []
+    two = read_bag(path, "/joint_states", _wanted(), torque=True, progress=seen.append)
+    assert one.q.shape == (3001, 7) and one.tau.shape == (3001, 7)
+    for f in ("t", "stamp_ns", "log_ns", "q", "v", "tau_t", "tau"):
+        a, b = getattr(one, f), getattr(two, f)
+        assert a.shape == b.shape and a.tobytes() == b.tobytes(), f
+    assert seen[-1] == 1.0 and all(x <= y for x, y in zip(seen, seen[1:]))
+
+
+def test_a_malformed_message_in_the_second_half_is_named(tmp_path, monkeypatch):
+    import pytest
+
+    import ftc_control.offline_observation.bag_input as BI
+    from ftc_control.errors import FtcError
+
+    path = tmp_path / "bad"
+    _lockstep_bag(path, 2001, bad_at=1900)
+    monkeypatch.setattr(BI, "PARALLEL_ABOVE", 100)
+    with pytest.raises(FtcError, match="reading the second half of .*topic /joint_states"):
+        read_bag(path, "/joint_states", _wanted())

@@ -1,9 +1,9 @@
 """Work beside a command's main line: a function run in a forked process.
 
-``ftc sim`` writes its bag while it draws its figures: the bag writer is pure Python (the mcap
-library's records), so a thread would only take turns with the figures for the interpreter;
-a forked child has the simulation's arrays at once (copy on write, nothing is sent) and its
-own core.
+``ftc sim`` writes its bag while it draws its figures, and ``ftc observe`` reads the second
+half of a bag while it reads the first: bag reading and writing are pure Python (rosbags' and
+mcap's records), so a thread would only take turns with the main line for the interpreter; a
+forked child has the parent's data at once (copy on write, nothing is sent) and its own core.
 """
 from __future__ import annotations
 
