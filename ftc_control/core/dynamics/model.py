@@ -55,15 +55,18 @@ class RobotModel(Protocol):
         """Inverse dynamics τ = M(q) a + h(q, v), shape (n,)."""
 
 
-# --- compiled kernels of eq. (49); theta = [p1, p2, p3, p4, fv1, fv2, fc1, fc2] -------------
+# --- compiled kernels of eq. (49) ------------------------------------------------------------
+# theta = [p1, p2, p3, p4, fv1, fv2, fc1, fc2, armature1, armature2, offset1, offset2]: (49)'s
+# parameters, then the rotor inertias on M's diagonal and constant torque offsets in h (both 0
+# in the paper's arm; what `ftc identify` fits for a real one)
 
 @njit(cache=True)
 def _mass(theta: np.ndarray, q: np.ndarray) -> tuple[float, float, float]:
     c2 = np.cos(q[1])
     s2 = np.sin(q[1])
-    m11 = theta[0] + theta[1] + 2.0 * theta[2] * c2 - 2.0 * theta[3] * s2
+    m11 = theta[0] + theta[1] + 2.0 * theta[2] * c2 - 2.0 * theta[3] * s2 + theta[8]
     m12 = theta[1] + theta[2] * c2 - theta[3] * s2
-    m22 = theta[1]
+    m22 = theta[1] + theta[9]
     return m11, m12, m22
 
 
@@ -86,8 +89,8 @@ def _bias(theta: np.ndarray, q: np.ndarray, v: np.ndarray) -> tuple[float, float
     h1 = -2.0 * b * v[1] * v[0] - b * v[1] * v[1]
     h2 = b * v[0] * v[0]
     # friction f_i = fv_i q̇_i + fc_i sgn(q̇_i)                                  (49)
-    h1 += theta[4] * v[0] + theta[6] * np.sign(v[0])
-    h2 += theta[5] * v[1] + theta[7] * np.sign(v[1])
+    h1 += theta[4] * v[0] + theta[6] * np.sign(v[0]) + theta[10]
+    h2 += theta[5] * v[1] + theta[7] * np.sign(v[1]) + theta[11]
     return h1, h2
 
 
@@ -146,8 +149,8 @@ def two_link_rk4(theta: np.ndarray, q: np.ndarray, v: np.ndarray, tau: np.ndarra
 
     Parameters
     ----------
-    theta : ndarray, shape (8,)
-        [p1, p2, p3, p4, fv1, fv2, fc1, fc2].
+    theta : ndarray, shape (12,)
+        [p1, p2, p3, p4, fv1, fv2, fc1, fc2, armature1, armature2, offset1, offset2].
     q, v : ndarray, shape (2,)
         Position (rad) and velocity (rad/s) at ``t0``.
     tau : ndarray, shape (2,)
@@ -235,6 +238,10 @@ class TwoLinkArm:
         fv1, fv2 (N·m·s/rad), >= 0.
     coulomb_friction : sequence of 2 floats
         fc1, fc2 (N·m), >= 0.
+    armature : sequence of 2 floats
+        Rotor inertia reflected to each joint (kg·m²), >= 0, added to M's diagonal.
+    torque_offset : sequence of 2 floats
+        Constant torque in h (N·m).
 
     Raises
     ------
@@ -248,6 +255,8 @@ class TwoLinkArm:
     viscous_friction: Sequence[float] = (0.0, 0.0)
     coulomb_friction: Sequence[float] = (0.0, 0.0)
     prefix: str = "model"
+    armature: Sequence[float] = (0.0, 0.0)
+    torque_offset: Sequence[float] = (0.0, 0.0)
     theta: np.ndarray = field(init=False, repr=False)
 
     n_joints: ClassVar[int] = 2
@@ -256,16 +265,19 @@ class TwoLinkArm:
         p = _vector(f"{self.prefix}.inertia", self.inertia, 4)
         fv = _vector(f"{self.prefix}.viscous_friction", self.viscous_friction, 2)
         fc = _vector(f"{self.prefix}.coulomb_friction", self.coulomb_friction, 2)
+        arm = _vector(f"{self.prefix}.armature", self.armature, 2)
+        off = _vector(f"{self.prefix}.torque_offset", self.torque_offset, 2)
         if p[1] <= 0.0 or p[0] * p[1] <= p[2] ** 2 + p[3] ** 2:
             raise FtcParameterError(
                 f"{self.prefix}.inertia",
                 "M(q) must be positive definite for all q (need p2 > 0 and p1 p2 > p3² + p4²), "
                 f"got p = {p.tolist()}")
-        for name, arr in (("viscous_friction", fv), ("coulomb_friction", fc)):
+        for name, arr in (("viscous_friction", fv), ("coulomb_friction", fc),
+                          ("armature", arm)):
             if np.any(arr < 0.0):
                 raise FtcParameterError(f"{self.prefix}.{name}",
                                         f"expected values >= 0, got {arr.tolist()}")
-        object.__setattr__(self, "theta", np.concatenate([p, fv, fc]))
+        object.__setattr__(self, "theta", np.concatenate([p, fv, fc, arm, off]))
 
     @classmethod
     def paper_actual(cls) -> TwoLinkArm:
@@ -278,17 +290,18 @@ class TwoLinkArm:
         return cls(**PAPER_ESTIMATED)  # type: ignore[arg-type]
 
     def mass(self, q: np.ndarray) -> np.ndarray:
-        """M(q), shape (2, 2)."""
+        """M(q) + diag(armature), shape (2, 2)."""
         return two_link_mass(self.theta, np.asarray(q, dtype=float))
 
     def bias(self, q: np.ndarray, v: np.ndarray) -> np.ndarray:
-        """h(q, v) = C(q, v) v + f(v), shape (2,)."""
+        """h(q, v) = C(q, v) v + f(v) + τ_o, shape (2,)."""
         return two_link_bias(self.theta, np.asarray(q, dtype=float), np.asarray(v, dtype=float))
 
     def coriolis(self, q: np.ndarray, v: np.ndarray) -> np.ndarray:
         """C(q, v) v alone (no friction), shape (2,)."""
         theta = self.theta.copy()
-        theta[4:] = 0.0
+        theta[4:8] = 0.0
+        theta[10:12] = 0.0
         return two_link_bias(theta, np.asarray(q, dtype=float), np.asarray(v, dtype=float))
 
     def friction(self, v: np.ndarray) -> np.ndarray:

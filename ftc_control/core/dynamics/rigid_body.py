@@ -18,11 +18,13 @@ joint ``i`` with everything rigidly attached to it) has mass ``mass[i]``, centre
 frame. Units: m, kg, kg·m², rad, N·m; ``gravity`` is the acceleration of gravity in the base
 frame (m/s², e.g. ``[0, 0, -9.81]``).
 
-The bias follows eq. (10) with friction as in (49)::
+The bias follows eq. (10) with friction as in (49) and a constant torque offset::
 
-    h(q, q̇) = C(q, q̇) q̇ + G(q) + f(q̇),   f_i = fv_i q̇_i + fc_i sgn(q̇_i)
+    h(q, q̇) = C(q, q̇) q̇ + G(q) + f(q̇) + τ_o,   f_i = fv_i q̇_i + fc_i sgn(q̇_i)
 
-(``sgn`` becomes ``sat(q̇_i / fs)`` with a velocity scale ``fs > 0``.)
+(``sgn`` becomes ``sat(q̇_i / fs)`` with a velocity scale ``fs > 0``), and the joint-space
+inertia is the bodies' plus the rotor inertia reflected to each joint, ``M(q) + diag(armature)``
+(what ``ftc identify`` fits; Pinocchio's ``model.armature`` is the same term).
 
 ``C q̇ + G`` comes from the recursive Newton-Euler algorithm (velocities and accelerations
 outward, forces inward; gravity as an upward acceleration of the base), ``M`` from the
@@ -53,6 +55,10 @@ class Tree(NamedTuple):
     gravity : ndarray, shape (3,)
     fv, fc : ndarray, shape (n,)
         Viscous (N·m·s/rad) and Coulomb (N·m) friction per joint.
+    armature : ndarray, shape (n,)
+        Rotor inertia reflected to each joint (kg·m²), added to the diagonal of M(q).
+    offset : ndarray, shape (n,)
+        Constant torque τ_o in h (N·m): what a torque sensor or a current reads at zero load.
     fs : float
         Velocity scale of the Coulomb term (rad/s): ``fc sat(q̇ / fs)``; 0 keeps ``fc sgn(q̇)``.
     """
@@ -67,6 +73,8 @@ class Tree(NamedTuple):
     gravity: np.ndarray
     fv: np.ndarray
     fc: np.ndarray
+    armature: np.ndarray
+    offset: np.ndarray
     fs: float = 0.0
 
 
@@ -269,6 +277,8 @@ def _crba(tree: Tree, R: np.ndarray, mc: np.ndarray, h: np.ndarray, Io: np.ndarr
                     if r == s:
                         acc += m * pp_ + 2.0 * ph
                     Io[par, r, s] += acc
+    for i in range(n):   # rotor inertia reflected to the joint
+        M[i, i] += tree.armature[i]
 
 
 @njit(cache=True)
@@ -333,7 +343,7 @@ def _friction(tree: Tree, v: np.ndarray, i: int) -> float:
         sg = min(1.0, max(-1.0, vi / tree.fs))
     else:
         sg = 1.0 if vi > 0.0 else (-1.0 if vi < 0.0 else 0.0)
-    return tree.fv[i] * vi + tree.fc[i] * sg
+    return tree.fv[i] * vi + tree.fc[i] * sg + tree.offset[i]
 
 
 @njit(cache=True)
@@ -349,7 +359,7 @@ def _accel(tree: Tree, q: np.ndarray, v: np.ndarray, tau: np.ndarray, wk: _Work,
 
 @njit(cache=True)
 def tree_mass(tree: Tree, q: np.ndarray) -> np.ndarray:
-    """M(q), shape (n, n), by composite rigid bodies."""
+    """M(q) + diag(armature), shape (n, n), by composite rigid bodies."""
     n = q.shape[0]
     wk = _work(n)
     _rotations(tree, q, wk.R)
@@ -359,14 +369,14 @@ def tree_mass(tree: Tree, q: np.ndarray) -> np.ndarray:
 
 @njit(cache=True)
 def tree_inverse(tree: Tree, q: np.ndarray, v: np.ndarray, a: np.ndarray) -> np.ndarray:
-    """τ = M(q) a + C(q, v) v + G(q) + f(v), shape (n,) (N·m)."""
+    """τ = (M(q) + diag(armature)) a + C(q, v) v + G(q) + f(v) + τ_o, shape (n,) (N·m)."""
     n = q.shape[0]
     wk = _work(n)
     _rotations(tree, q, wk.R)
     out = np.empty(n)
     _rnea(tree, wk.R, v, a, True, wk.w, wk.dw, wk.acc, wk.f, wk.nm, out)
     for i in range(n):
-        out[i] += _friction(tree, v, i)
+        out[i] += _friction(tree, v, i) + tree.armature[i] * a[i]
     return out
 
 

@@ -5,10 +5,14 @@ names, built from URDF text (``robot_description``, as ros2_control and robot_st
 hand it around) or a file (``urdf_path``; ``package://`` URIs resolve through the ament index or
 the Python environment). It gives what the controllers and observers need of eq. (10)::
 
-    M(q) q̈ + h(q, q̇) = τ,   h(q, q̇) = C(q, q̇) q̇ + G(q) + f(q̇),   f_i = fv_i q̇_i + fc_i sgn(q̇_i)
+    M(q) q̈ + h(q, q̇) = τ,   h(q, q̇) = C(q, q̇) q̇ + G(q) + f(q̇) + τ_o,
+    f_i = fv_i q̇_i + fc_i sgn(q̇_i)
 
-``M`` from Pinocchio's CRBA, ``C q̇ + G`` from its RNEA (``nonLinearEffects``), forward dynamics
-from its ABA, and per-joint viscous and Coulomb friction (as in (49)) from the parameters. The
+``M`` from Pinocchio's CRBA (with the rotor inertias ``armature`` on its diagonal, Pinocchio's
+``model.armature``), ``C q̇ + G`` from its RNEA (``nonLinearEffects``), forward dynamics from its
+ABA, per-joint viscous and Coulomb friction (as in (49)) and a constant torque offset ``τ_o``
+(``torque_offset``: what a torque sensor or a motor current reads at zero load) from the
+parameters; all default 0, and ``ftc identify`` fits them. The
 plant's time integration runs in the compiled kernels of :mod:`ftc_control.core.dynamics.rigid_body`.
 
 Model error is declared the way users think of it (:class:`ModelChanges`): an extra payload on
@@ -202,6 +206,11 @@ class ModelChanges:
         Empty (keep the URDF's) or one per link of ``links``.
     viscous_friction, coulomb_friction : sequence of float
         Per joint of the scenario (N·m·s/rad, N·m), >= 0.
+    armature : sequence of float
+        Per joint: rotor inertia reflected to the joint (kg·m²), >= 0, added to M(q)'s
+        diagonal; empty: 0.
+    torque_offset : sequence of float
+        Per joint: constant torque in h (N·m); empty: 0.
     coulomb_velocity : float
         0: the Coulomb term is ``fc sgn(q̇)`` as in (49); > 0 (rad/s): ``fc sat(q̇ / this)``, a
         friction model without the jump at rest (for a controller's or observer's model that
@@ -218,6 +227,8 @@ class ModelChanges:
     viscous_friction: tuple[float, ...] = ()
     coulomb_friction: tuple[float, ...] = ()
     coulomb_velocity: float = 0.0
+    armature: tuple[float, ...] = ()
+    torque_offset: tuple[float, ...] = ()
 
     def __post_init__(self) -> None:
         p = self.prefix
@@ -491,6 +502,10 @@ class UrdfModel:
         Viscous (N·m·s/rad) and Coulomb (N·m) friction.
     fs : float
         Velocity scale of the Coulomb term (rad/s); 0: ``sgn``.
+    armature : ndarray, shape (n,)
+        Rotor inertia on M(q)'s diagonal (kg·m²); set on the Pinocchio model too.
+    offset : ndarray, shape (n,)
+        Constant torque offset in h (N·m).
     source : str
         Where the URDF came from.
     """
@@ -506,6 +521,8 @@ class UrdfModel:
     effort_limit: np.ndarray
     source: str
     fs: float = 0.0
+    armature: np.ndarray | None = None
+    offset: np.ndarray | None = None
     tree: Tree = field(init=False, repr=False)
     n_joints: int = field(init=False)
     _data: Any = field(init=False, repr=False)
@@ -518,6 +535,13 @@ class UrdfModel:
         object.__setattr__(self, "n_joints", n)
         object.__setattr__(self, "_data", m.createData())
         object.__setattr__(self, "_identity", bool(np.array_equal(self.order, np.arange(n))))
+        arm = np.zeros(n) if self.armature is None else np.asarray(self.armature, float)
+        off = np.zeros(n) if self.offset is None else np.asarray(self.offset, float)
+        object.__setattr__(self, "armature", arm)
+        object.__setattr__(self, "offset", off)
+        pin_arm = np.empty(n)
+        pin_arm[self.order] = arm
+        m.armature = pin_arm      # Pinocchio's CRBA, RNEA and ABA add it to M's diagonal
         data = m.createData()
         pin.forwardKinematics(m, data, pin.neutral(m))
         axes = []
@@ -528,6 +552,8 @@ class UrdfModel:
         fc = np.empty(n)
         fv[self.order] = self.fv
         fc[self.order] = self.fc
+        to = np.empty(n)
+        to[self.order] = off
         tree = Tree(
             parent=np.array([m.parents[i] - 1 for i in range(1, m.njoints)], dtype=np.int64),
             Rp=np.array([m.jointPlacements[i].rotation for i in range(1, m.njoints)]),
@@ -536,7 +562,8 @@ class UrdfModel:
             mass=np.array([m.inertias[i].mass for i in range(1, m.njoints)]),
             com=np.array([m.inertias[i].lever for i in range(1, m.njoints)]),
             Ic=np.array([m.inertias[i].inertia for i in range(1, m.njoints)]),
-            gravity=np.array(m.gravity.linear, dtype=float), fv=fv, fc=fc, fs=float(self.fs))
+            gravity=np.array(m.gravity.linear, dtype=float), fv=fv, fc=fc, armature=pin_arm,
+            offset=to, fs=float(self.fs))
         object.__setattr__(self, "tree", tree)
 
     # ours <-> Pinocchio's joint order
@@ -559,17 +586,17 @@ class UrdfModel:
         return self.fv * v + self.fc * np.sign(v)
 
     def mass(self, q: np.ndarray) -> np.ndarray:
-        """M(q), shape (n, n) (CRBA; symmetric)."""
+        """M(q) + diag(armature), shape (n, n) (CRBA; symmetric)."""
         import pinocchio as pin
         M = pin.crba(self.pin_model, self._data, self._in(q))
         M = np.triu(M) + np.triu(M, 1).T
         return M if self._identity else M[np.ix_(self.order, self.order)]
 
     def bias(self, q: np.ndarray, v: np.ndarray) -> np.ndarray:
-        """h(q, v) = C(q, v) v + G(q) + f(v), shape (n,) (N·m)."""
+        """h(q, v) = C(q, v) v + G(q) + f(v) + τ_o, shape (n,) (N·m)."""
         import pinocchio as pin
         h = pin.nonLinearEffects(self.pin_model, self._data, self._in(q), self._in(v))
-        return self._out(h) + self.friction(v)
+        return self._out(h) + self.friction(v) + self.offset
 
     def gravity(self, q: np.ndarray) -> np.ndarray:
         """G(q), shape (n,) (N·m)."""
@@ -579,18 +606,19 @@ class UrdfModel:
     def forward(self, q: np.ndarray, v: np.ndarray, tau: np.ndarray) -> np.ndarray:
         """q̈ = M(q)^-1 (τ - h(q, v)), shape (n,) (ABA)."""
         import pinocchio as pin
-        tau = np.asarray(tau, dtype=float) - self.friction(v)
+        tau = np.asarray(tau, dtype=float) - self.friction(v) - self.offset
         return self._out(pin.aba(self.pin_model, self._data, self._in(q), self._in(v),
                                  self._in(tau)))
 
     def inverse(self, q: np.ndarray, v: np.ndarray, a: np.ndarray) -> np.ndarray:
-        """τ = M(q) a + h(q, v), shape (n,) (RNEA)."""
+        """τ = (M(q) + diag(armature)) a + h(q, v), shape (n,) (RNEA)."""
         import pinocchio as pin
         tau = pin.rnea(self.pin_model, self._data, self._in(q), self._in(v), self._in(a))
-        return self._out(tau) + self.friction(v)
+        return self._out(tau) + self.friction(v) + self.offset
 
     def kinetic_energy(self, q: np.ndarray, v: np.ndarray) -> float:
-        """½ q̇ᵀ M(q) q̇ (J)."""
+        """½ q̇ᵀ (M(q) + diag(armature)) q̇ (J): the bodies' and the rotors' (Pinocchio counts
+        its ``model.armature``)."""
         import pinocchio as pin
         return float(pin.computeKineticEnergy(self.pin_model, self._data, self._in(q),
                                               self._in(v)))
@@ -651,11 +679,14 @@ def build_urdf_model(text: str, source: str, joints: Sequence[str], changes: Mod
                                               "ftc_control models revolute joints only (leave "
                                               "it out of joints to lock it)")
     n = len(joints)
-    for name, values in (("viscous_friction", changes.viscous_friction),
-                         ("coulomb_friction", changes.coulomb_friction)):
-        if len(values) != n or any(not (math.isfinite(x) and x >= 0.0) for x in values):
-            raise FtcParameterError(f"{changes.prefix}.{name}", f"expected {n} finite values "
-                                                                f">= 0 (one per joint), got "
+    for name, values, low in (("viscous_friction", changes.viscous_friction, 0.0),
+                              ("coulomb_friction", changes.coulomb_friction, 0.0),
+                              ("armature", changes.armature or (0.0,) * n, 0.0),
+                              ("torque_offset", changes.torque_offset or (0.0,) * n, -math.inf)):
+        if len(values) != n or any(not (math.isfinite(x) and x >= low) for x in values):
+            bound = " >= 0" if low == 0.0 else ""
+            raise FtcParameterError(f"{changes.prefix}.{name}", f"expected {n} finite values"
+                                                                f"{bound} (one per joint), got "
                                                                 f"{list(values)}")
     g = np.asarray(gravity, dtype=float)
     if g.shape != (3,) or not np.all(np.isfinite(g)):
@@ -691,7 +722,9 @@ def build_urdf_model(text: str, source: str, joints: Sequence[str], changes: Mod
         lower=np.array([j.lower for j in limits]), upper=np.array([j.upper for j in limits]),
         velocity_limit=np.array([j.velocity for j in limits]),
         effort_limit=np.array([j.effort for j in limits]), source=source,
-        fs=changes.coulomb_velocity)
+        fs=changes.coulomb_velocity,
+        armature=np.array(changes.armature or (0.0,) * n, dtype=float),
+        offset=np.array(changes.torque_offset or (0.0,) * n, dtype=float))
     _check_inertia(result, changes.prefix)
     return result
 

@@ -55,6 +55,14 @@ def _model_rows(prefix: str, values: Mapping[str, Any], what: str) -> list[Param
                   f"{what}: Coulomb friction fc per joint, as in eq. (49) (N·m); default "
                   "Section 5's values for the two-link model, 0 for a URDF model", low=0.0,
                   length=_J, read_only=True),
+        ParamSpec(f"{prefix}.armature", "double_array", [0.0, 0.0],
+                  f"{what}: rotor inertia reflected to each joint, added to the diagonal of "
+                  "M(q) (kg·m²); default 0 (ftc identify fits it)", low=0.0, length=_J,
+                  read_only=True),
+        ParamSpec(f"{prefix}.torque_offset", "double_array", [0.0, 0.0],
+                  f"{what}: constant torque per joint in h(q, q̇), what a torque sensor or a "
+                  "motor current reads at zero load (N·m); default 0 (ftc identify fits it)",
+                  length=_J, read_only=True),
         ParamSpec(f"{prefix}.coulomb_velocity", "double", 0.0,
                   urdf + "0: the Coulomb friction term is fc sgn(q̇) as in (49); > 0: fc "
                   "sat(q̇ / this) (rad/s), no jump at rest (for a model evaluated at an "
@@ -405,7 +413,7 @@ def urdf_defaults(node: str, values: Mapping[str, Any]) -> dict[str, Any]:
     out: dict[str, Any] = {"joints": list(joints)}
     names = {s.name for s in TABLES[node]}
     for prefix in ("model", "nominal_model"):
-        for kind in ("viscous_friction", "coulomb_friction"):
+        for kind in ("viscous_friction", "coulomb_friction", "armature", "torque_offset"):
             if f"{prefix}.{kind}" in names:
                 out[f"{prefix}.{kind}"] = [0.0] * len(joints)
     if "max_effort" in names:
@@ -428,7 +436,9 @@ def _arm(p: Mapping[str, Any], prefix: str) -> TwoLinkArm:
                                                         "a URDF model (urdf_path or "
                                                         "robot_description)")
     return TwoLinkArm(p[f"{prefix}.inertia"], p[f"{prefix}.viscous_friction"],
-                      p[f"{prefix}.coulomb_friction"], prefix=prefix)
+                      p[f"{prefix}.coulomb_friction"], prefix=prefix,
+                      armature=p[f"{prefix}.armature"],
+                      torque_offset=p[f"{prefix}.torque_offset"])
 
 
 def model_changes(p: Mapping[str, Any], prefix: str) -> Any:
@@ -457,7 +467,9 @@ def model_changes(p: Mapping[str, Any], prefix: str) -> Any:
                         inertials=inertials,
                         viscous_friction=tuple(p[f"{prefix}.viscous_friction"]),
                         coulomb_friction=tuple(p[f"{prefix}.coulomb_friction"]),
-                        coulomb_velocity=p[f"{prefix}.coulomb_velocity"])
+                        coulomb_velocity=p[f"{prefix}.coulomb_velocity"],
+                        armature=tuple(p[f"{prefix}.armature"]),
+                        torque_offset=tuple(p[f"{prefix}.torque_offset"]))
 
 
 def model_of(p: Mapping[str, Any], prefix: str) -> Any:

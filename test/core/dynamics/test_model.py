@@ -91,3 +91,28 @@ def test_bad_model_parameters_are_named(kwargs: dict, culprit: str) -> None:
         TwoLinkArm(**kwargs)
     assert info.value.name == culprit
     assert culprit in str(info.value)
+
+
+def test_two_link_armature_and_offset_match_the_urdf_model() -> None:
+    """The two-link kernels' armature (M + diag) and torque offset (in h) against the same
+    arm as a URDF through Pinocchio (its own model.armature): config/oftc1.yaml's plant and
+    config/oftc1_urdf.yaml's (equal to 1e-12 without the terms), both with the same terms."""
+    from ftc_control.core.simulation import scenario as S
+
+    extra = ["plant_simulator:model.armature=[0.013, 0.004]",
+             "plant_simulator:model.torque_offset=[0.3, -0.2]"]
+    two = S.model_of(S.load_scenario_with(S.config_dir() / "oftc1.yaml", extra)
+                     .params["plant_simulator"], "model")
+    urdf = S.model_of(S.load_scenario_with(S.config_dir() / "oftc1_urdf.yaml", extra)
+                      .params["plant_simulator"], "model")
+    plain = S.model_of(S.load_scenario(S.config_dir() / "oftc1.yaml")
+                       .params["plant_simulator"], "model")
+    rng = np.random.default_rng(5)
+    for _ in range(50):
+        q, v, a = rng.uniform(-2, 2, 2), rng.uniform(-2, 2, 2), rng.uniform(-5, 5, 2)
+        np.testing.assert_allclose(two.mass(q), urdf.mass(q), atol=1e-11)
+        np.testing.assert_allclose(two.inverse(q, v, a), urdf.inverse(q, v, a), atol=1e-10)
+        np.testing.assert_allclose(two.forward(q, v, a), urdf.forward(q, v, a), atol=1e-8)
+        np.testing.assert_allclose(np.diag(two.mass(q) - plain.mass(q)), [0.013, 0.004],
+                                   atol=1e-15)
+        np.testing.assert_allclose(two.bias(q, v) - plain.bias(q, v), [0.3, -0.2], atol=1e-14)

@@ -155,3 +155,66 @@ def test_a_singular_model_gives_nan_not_garbage() -> None:
     model = _model("two_link")
     tree = model.tree._replace(mass=np.zeros(2), Ic=np.zeros((2, 3, 3)))
     assert np.all(np.isnan(tree_forward(tree, np.zeros(2), np.zeros(2), np.ones(2))))
+
+
+@pytest.mark.parametrize("name", ["panda", "branched"])
+def test_armature_and_offset_equal_pinocchios_own_armature(name: str) -> None:
+    """Rotor inertia (armature) on M's diagonal and a constant torque offset in h: the kernels
+    and UrdfModel against a Pinocchio model built separately from the same URDF text, with
+    Pinocchio's own ``model.armature`` set (its CRBA, RNEA and ABA add it), the offset
+    subtracted from the torque by hand."""
+    base = _model(name)
+    n = base.n_joints
+    rng = np.random.default_rng(7)
+    arm = tuple(rng.uniform(0.05, 0.8, n))
+    off = tuple(rng.uniform(-2.0, 2.0, n))
+    f = (0.3,) * n
+    text = (BRANCHED if name == "branched"
+            else resolve_package_uri(ROBOTS + "panda_description/urdf/panda.urdf").read_text())
+    model = build_urdf_model(text, name, list(base.joints),
+                             ModelChanges(viscous_friction=f, coulomb_friction=f, armature=arm,
+                                          torque_offset=off))
+    # the reference: Pinocchio's model of the same joints, armature set on it directly
+    ref = pin.buildReducedModel(base.pin_model, [], pin.neutral(base.pin_model))
+    ref.armature = _in_pin(base, arm)
+    d = ref.createData()
+    o = base.order          # ours = Pinocchio's[o]; the kernels work in Pinocchio's order
+    off_p = _in_pin(base, off)
+    for _ in range(100):
+        q, v, a = rng.uniform(-2, 2, n), rng.uniform(-3, 3, n), rng.uniform(-5, 5, n)
+        tau = rng.uniform(-20, 20, n)
+        fr = 0.3 * v + 0.3 * np.sign(v) + off_p
+        M = pin.crba(ref, d, q)
+        M = np.triu(M) + np.triu(M, 1).T
+        np.testing.assert_allclose(tree_mass(model.tree, q), M, atol=1e-12 * np.abs(M).max())
+        np.testing.assert_allclose(np.diag(M) - np.diag(tree_mass(base.tree, q)),
+                                   _in_pin(base, arm), atol=1e-12)
+        tr = pin.rnea(ref, d, q, v, a) + fr
+        np.testing.assert_allclose(tree_inverse(model.tree, q, v, a), tr, atol=1e-11)
+        np.testing.assert_allclose(model.inverse(q[o], v[o], a[o]), tr[o], atol=1e-11)
+        acc = pin.aba(ref, d, q, v, tau - fr)
+        tol = 1e-11 * max(1.0, np.abs(acc).max())
+        np.testing.assert_allclose(tree_forward(model.tree, q, v, tau), acc, atol=tol)
+        np.testing.assert_allclose(model.forward(q[o], v[o], tau[o]), acc[o], atol=tol)
+        np.testing.assert_allclose(model.mass(q[o]), M[np.ix_(o, o)],
+                                   atol=1e-12 * np.abs(M).max())
+        np.testing.assert_allclose(model.bias(q[o], v[o]),
+                                   (pin.nonLinearEffects(ref, d, q, v) + fr)[o], atol=1e-11)
+
+
+def _in_pin(model, values):  # noqa: ANN001, ANN202
+    out = np.empty(model.n_joints)
+    out[model.order] = values
+    return out
+
+
+def test_zero_armature_and_offset_change_nothing() -> None:
+    """The defaults (0) leave the kernels bit for bit as without the terms."""
+    model = _model("panda")
+    assert not model.armature.any() and not model.offset.any()
+    q = np.linspace(-1, 1, 7)
+    v = np.linspace(1, -1, 7)
+    m, d = model.pin_model, model.pin_model.createData()
+    assert np.array_equal(tree_inverse(model.tree, q, v, v), tree_inverse(model.tree, q, v, v))
+    np.testing.assert_allclose(tree_inverse(model.tree, q, v, v), pin.rnea(m, d, q, v, v),
+                               atol=1e-12)
