@@ -1,0 +1,907 @@
+"""Dynamic identification: inertial parameters, friction, rotor inertia and torque offsets
+from a log of joint positions and joint torques (``ftc identify``).
+
+The model (docs/identification.md) is the torque of the contract::
+
+    τ = RNEA(q, q̇, q̈; π) + armature ⊙ q̈ + fv ⊙ q̇ + fc ⊙ sgn(q̇) + offset
+
+which is linear in the parameters: ``τ = Y(q, q̇, q̈) π + D(q̇, q̈) φ`` with ``Y`` the joint
+torque regressor of the rigid bodies (Pinocchio's ``computeJointTorqueRegressor``; 10
+parameters per body: mass m, first moment m c, rotational inertia about the joint frame's
+origin in Pinocchio's order ``ixx ixy iyy ixz iyz izz``) and ``D`` the per-joint columns
+``[diag(q̈), diag(q̇), diag(sgn q̇), I]`` of ``φ = (armature, fv, fc, offset)``.
+
+Steps, each a pure function of arrays (no state, no rclpy):
+
+1. :func:`prepare_motion`: rows with a non-finite value dropped (counted), the log split
+   into runs at gaps, each run interpolated onto a uniform grid (cubic spline), low-passed
+   forwards and backwards (a Butterworth filter by ``scipy.signal.sosfiltfilt``: zero phase,
+   so the filtered torque and the filtered motion stay aligned), differentiated
+   (``numpy.gradient``), the filter's edge transients cut, and decimated to a few times the
+   cutoff: the fit sees the band the filter kept, and no more samples than it carries.
+2. :func:`regressor`: the stacked regressor ``W = [Y D]`` of every sample.
+3. :func:`base_parameters`: which combinations of the standard parameters the torque
+   depends on at all (QR with column pivoting of the regressor of random states: the
+   structural base parameters) and how well the log excites them (the condition number of
+   the log's base regressor, columns scaled to unit norm; :func:`excitation`).
+4. :func:`fit`: weighted least squares (each joint's rows divided by its residual
+   standard deviation, Gautier's weighting) over physically consistent parameters only,
+   with a weak prior toward the URDF: each body's pseudo-inertia
+   ``J = [[Σ, h], [hᵀ, m]]`` (``Σ = ½ tr(I) 1 - I``) is written ``J = U Uᵀ`` with ``U``
+   upper triangular with positive diagonal, in the log-Cholesky parameters of Rucker and
+   Wensing (*Smooth Parameterization of Rigid-Body Inertia*, IEEE RA-L 2022). Every value
+   of those 10 numbers is a body with m > 0, inertia about the centre of mass positive
+   definite and satisfying the triangle inequality (``J ≻ 0``, Wensing, Kim and Slotine,
+   IEEE RA-L 2018), and the map is a diffeomorphism onto that set, so the least-squares
+   problem, convex in π, has no other local minimum in these coordinates.
+   ``scipy.optimize.least_squares`` solves it (Levenberg-Marquardt; armature and friction are
+   softplus of free variables, so >= 0).
+5. :func:`predict` and :func:`rms_by_joint`: the torque of a parameter set on a motion.
+
+Why log-Cholesky rather than an SDP (cvxpy): the same optimum (the problem is convex in π
+and the parameterization covers exactly the consistent set's interior), strictly feasible
+by construction rather than up to a solver's tolerance, no new dependency (scipy is
+already there; cvxpy brings four solver packages), and a p x p problem after one QR of the
+regressor, solved in a few dozen Gauss-Newton steps.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any, Sequence
+
+import numpy as np
+
+from ftc_control.errors import FtcInputError, FtcParameterError
+
+__all__ = ["INERTIAL_NAMES", "JOINT_TERMS", "FilterSpec", "Motion", "BaseParameters",
+           "Excitation", "Parameters", "FitResult", "prepare_motion", "regressor",
+           "joint_columns", "full_regressor", "base_parameters", "excitation", "fit",
+           "predict", "rms_by_joint", "urdf_parameters", "inertials_of", "consistency",
+           "pseudo_inertia", "log_cholesky", "from_log_cholesky", "parameter_names"]
+
+#: The 10 inertial parameters of a body, in Pinocchio's order (about the joint origin).
+INERTIAL_NAMES = ("m", "mx", "my", "mz", "ixx", "ixy", "iyy", "ixz", "iyz", "izz")
+#: The per-joint parameters, in the order of the columns of :func:`joint_columns`.
+JOINT_TERMS = ("armature", "viscous_friction", "coulomb_friction", "torque_offset")
+
+
+# --- 1. the motion ---------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class FilterSpec:
+    """How positions, velocities and torques are filtered and differentiated.
+
+    Attributes
+    ----------
+    cutoff_hz : float
+        Cutoff of the Butterworth low-pass (Hz), run forwards and backwards (zero phase;
+        the magnitude response is squared, -6 dB at the cutoff). 0: :func:`auto_cutoff`.
+    order : int
+        Order of the Butterworth filter (each pass).
+    rate_hz : float
+        Rate of the uniform grid the runs are interpolated onto (0: 1 / the median step).
+    fit_rate_hz : float
+        Rate of the samples kept for the fit (0: 5 x the cutoff, at most ``rate_hz``).
+    velocity_zero : float
+        Velocities below this (rad/s) are taken as rest: ``sgn(q̇) = 0`` there (a joint at
+        rest holds its torque by static friction, which the Coulomb term does not model).
+    """
+
+    cutoff_hz: float = 0.0
+    order: int = 4
+    rate_hz: float = 0.0
+    fit_rate_hz: float = 0.0
+    velocity_zero: float = 1e-2
+
+    def __post_init__(self) -> None:
+        for name in ("cutoff_hz", "rate_hz", "fit_rate_hz", "velocity_zero"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
+                raise FtcParameterError(name, f"expected a finite number >= 0, got {v!r}")
+        if not (isinstance(self.order, int) and 1 <= self.order <= 8):
+            raise FtcParameterError("filter_order", f"expected an integer in [1, 8], got "
+                                                    f"{self.order!r}")
+
+
+@dataclass(frozen=True, eq=False)
+class Motion:
+    """Filtered samples for the fit (M samples, n joints), and how they were made.
+
+    Attributes
+    ----------
+    t : ndarray, shape (M,)
+        Instants (s), on the uniform grid of each run.
+    q, v, a, tau : ndarray, shape (M, n)
+        Position (rad), velocity (rad/s), acceleration (rad/s²) and torque (N·m), filtered.
+    run : ndarray of int, shape (M,)
+        Which run (piece of the log between gaps) each sample is from.
+    rows_in, rows_dropped : int
+        Input rows, and rows dropped for a non-finite value.
+    runs_dropped : int
+        Runs too short to filter (shorter than the filter's transient at both ends).
+    rate_hz, fit_rate_hz : float
+        The uniform grid's rate and the kept samples' rate.
+    spec : FilterSpec
+    velocity_source : str
+        ``positions`` (differentiated) or ``velocities`` (the log's, filtered).
+    """
+
+    t: np.ndarray
+    q: np.ndarray
+    v: np.ndarray
+    a: np.ndarray
+    tau: np.ndarray
+    run: np.ndarray
+    rows_in: int
+    rows_dropped: int
+    runs_dropped: int
+    rate_hz: float
+    fit_rate_hz: float
+    spec: FilterSpec
+    velocity_source: str
+
+    @property
+    def n_samples(self) -> int:
+        """M."""
+        return int(self.t.size)
+
+    def describe(self) -> str:
+        """One line saying how the samples were made (for reports)."""
+        s = self.spec
+        return (f"Butterworth order {s.order}, cutoff {s.cutoff_hz:g} Hz, forwards and "
+                f"backwards (scipy.signal.sosfiltfilt) on a uniform {self.rate_hz:g} Hz grid "
+                f"(cubic interpolation); velocity from the {self.velocity_source}, "
+                f"acceleration by central differences of the filtered velocity; decimated "
+                f"to {self.fit_rate_hz:g} Hz; |q̇| < {s.velocity_zero:g} rad/s taken as rest")
+
+
+def _runs(t: np.ndarray) -> list[tuple[int, int]]:
+    """Index ranges [a, b) of the pieces of ``t`` between gaps (> 5 median steps) and
+    backward or repeated instants."""
+    if t.size < 2:
+        return [(0, t.size)]
+    d = np.diff(t)
+    pos = d[d > 0]
+    med = float(np.median(pos)) if pos.size else 1.0
+    cut = np.flatnonzero((d <= 0) | (d > 5.0 * med)) + 1
+    edges = [0, *cut.tolist(), t.size]
+    return [(edges[i], edges[i + 1]) for i in range(len(edges) - 1)]
+
+
+def auto_cutoff(t: Any, q: Any, factor: float = 9.0) -> float:
+    """A cutoff from the motion itself: ``factor`` x the frequency below which 99.9 % of the
+    velocity's power lies (Welch's periodogram of the positions' difference on a uniform
+    grid), at least 1 Hz and at most 0.2 x the sample rate.
+
+    The band of q̈ and of the torque the model explains is the motion's (a few times its
+    top frequency); above it the torque holds sensor noise and unmodelled resonances that
+    would only bias the fit. The factor is calibrated on the UR10e logs: their 12-harmonic
+    excitation tops out at 0.34 Hz, and 3 Hz is where the error on the two validation logs
+    was lowest (2.5 to 3.5 Hz all did well; docs/identification.md).
+    """
+    from scipy.signal import welch
+
+    tv = np.asarray(t, dtype=float)
+    qv = np.asarray(q, dtype=float)
+    ok = np.isfinite(tv) & np.isfinite(qv).all(axis=1)
+    tv, qv = tv[ok], qv[ok]
+    d = np.diff(tv)
+    d = d[d > 0]
+    if tv.size < 16 or not d.size:
+        raise FtcInputError(f"{tv.size} usable samples: too few to identify anything")
+    rate = 1.0 / float(np.median(d))
+    order = np.argsort(tv, kind="stable")
+    tv, qv = tv[order], qv[order]
+    keep = np.concatenate([[True], np.diff(tv) > 0])
+    tv, qv = tv[keep], qv[keep]
+    tu = tv[0] + np.arange(int((tv[-1] - tv[0]) * rate)) / rate
+    qu = np.column_stack([np.interp(tu, tv, qv[:, j]) for j in range(qv.shape[1])])
+    vel = np.diff(qu, axis=0) * rate
+    f, P = welch(vel - vel.mean(axis=0), fs=rate, nperseg=min(4096, vel.shape[0]), axis=0)
+    c = np.cumsum(P.sum(axis=1))
+    if not c[-1] > 0:
+        return 1.0
+    f999 = float(f[min(int(np.searchsorted(c / c[-1], 0.999)), f.size - 1)])
+    return float(np.clip(factor * f999, 1.0, 0.2 * rate))
+
+
+def prepare_motion(t: Any, q: Any, tau: Any, v: Any = None,
+                   spec: FilterSpec | None = None, reset: Any = None) -> Motion:
+    """Filtered positions, velocities, accelerations and torques for the fit.
+
+    Parameters
+    ----------
+    t : array_like, shape (N,)
+        Instants (s), increasing (a step back or a gap of more than 5 median steps starts a
+        new run).
+    q : array_like, shape (N, n)
+        Joint positions (rad).
+    tau : array_like, shape (N, n)
+        Joint torques (N·m).
+    v : array_like, shape (N, n), optional
+        Measured joint velocities (rad/s); without them the filtered positions are
+        differentiated.
+    spec : FilterSpec, optional
+    reset : array_like of bool, shape (N,), optional
+        Samples that start a new run (the time base's resets).
+
+    Returns
+    -------
+    Motion
+
+    Raises
+    ------
+    FtcInputError
+        Wrong shapes, or no run long enough to filter.
+    """
+    from scipy.interpolate import CubicSpline
+    from scipy.signal import butter, sosfiltfilt
+
+    spec = FilterSpec() if spec is None else spec
+    tv = np.asarray(t, dtype=float).reshape(-1)
+    qv = np.asarray(q, dtype=float)
+    tq = np.asarray(tau, dtype=float)
+    if qv.ndim != 2 or qv.shape[0] != tv.size or tq.shape != qv.shape:
+        raise FtcInputError(f"t, q, tau: expected shapes (N,), (N, n), (N, n), got {tv.shape}, "
+                            f"{qv.shape}, {tq.shape}")
+    vv = None if v is None else np.asarray(v, dtype=float)
+    if vv is not None and vv.shape != qv.shape:
+        raise FtcInputError(f"v: expected shape {qv.shape} like q, got {vv.shape}")
+    cols = [tv[:, None], qv, tq] + ([vv] if vv is not None else [])
+    ok = np.isfinite(np.hstack(cols)).all(axis=1)
+    rows_in = int(tv.size)
+    dropped = int(rows_in - ok.sum())
+    rs = np.zeros(tv.size, bool) if reset is None else np.asarray(reset, bool).reshape(-1)
+    if rs.shape != tv.shape:
+        raise FtcInputError(f"reset: expected shape {tv.shape}, got {rs.shape}")
+    # a kept row starts a run if it, or a dropped row since the last kept one, is a reset
+    cr = np.cumsum(rs)
+    kept_idx = np.flatnonzero(ok)
+    rs = np.zeros(kept_idx.size, bool)
+    if kept_idx.size > 1:
+        rs[1:] = cr[kept_idx[1:]] > cr[kept_idx[:-1]]
+    tv, qv, tq = tv[ok], qv[ok], tq[ok]
+    vv = None if vv is None else vv[ok]
+    n = qv.shape[1]
+    steps = np.diff(tv)
+    steps = steps[steps > 0]
+    if not steps.size:
+        raise FtcInputError(f"{rows_in} rows, {dropped} of them with a non-finite value: "
+                            "fewer than two usable samples")
+    rate = spec.rate_hz or 1.0 / float(np.median(steps))
+    nyq = 0.5 * rate
+    if not spec.cutoff_hz:
+        from dataclasses import replace
+        spec = replace(spec, cutoff_hz=float(f"{auto_cutoff(tv, qv):.2g}"))
+    if spec.cutoff_hz >= 0.8 * nyq:
+        raise FtcParameterError("cutoff_hz", f"the cutoff {spec.cutoff_hz:g} Hz must stay "
+                                             f"below 0.8 x the Nyquist frequency of the "
+                                             f"{rate:.4g} Hz samples ({0.8 * nyq:.4g} Hz)")
+    fit_rate = spec.fit_rate_hz or min(rate, 5.0 * spec.cutoff_hz)
+    keep_every = max(1, int(round(rate / fit_rate)))
+    sos = butter(spec.order, spec.cutoff_hz / nyq, output="sos")
+    edge = int(math.ceil(3.0 * rate / spec.cutoff_hz))   # transient of the two passes
+    out: dict[str, list[np.ndarray]] = {k: [] for k in ("t", "q", "v", "a", "tau", "run")}
+    runs_dropped = 0
+    pieces = []
+    for i0, i1 in _runs(tv):
+        starts = [i0, *(np.flatnonzero(rs[i0 + 1:i1]) + i0 + 1).tolist(), i1]
+        pieces += [(starts[k], starts[k + 1]) for k in range(len(starts) - 1)]
+    for r, (i0, i1) in enumerate(pieces):
+        tr = tv[i0:i1]
+        if tr.size < 4 or (tr[-1] - tr[0]) * rate < 2 * edge + 8:
+            runs_dropped += 1
+            continue
+        tu = tr[0] + np.arange(int(math.floor((tr[-1] - tr[0]) * rate)) + 1) / rate
+        qu = CubicSpline(tr, qv[i0:i1], axis=0)(tu)
+        tauu = CubicSpline(tr, tq[i0:i1], axis=0)(tu)
+        qf = sosfiltfilt(sos, qu, axis=0)
+        tauf = sosfiltfilt(sos, tauu, axis=0)
+        if vv is not None:
+            vf = sosfiltfilt(sos, CubicSpline(tr, vv[i0:i1], axis=0)(tu), axis=0)
+        else:
+            vf = np.gradient(qf, 1.0 / rate, axis=0)
+        af = np.gradient(vf, 1.0 / rate, axis=0)
+        sel = slice(edge, tu.size - edge, keep_every)
+        for k, arr in (("t", tu), ("q", qf), ("v", vf), ("a", af), ("tau", tauf)):
+            out[k].append(arr[sel])
+        out["run"].append(np.full(tu[sel].size, r))
+    if not out["t"]:
+        raise FtcInputError(f"no piece of the log is long enough to filter at "
+                            f"{spec.cutoff_hz:g} Hz (each needs more than "
+                            f"{(2 * edge + 8) / rate:.3g} s without a gap)")
+    cat = {k: np.concatenate(vals) for k, vals in out.items()}
+    vel = cat["v"]
+    vel = np.where(np.abs(vel) < spec.velocity_zero, 0.0, vel)
+    return Motion(cat["t"], cat["q"].reshape(-1, n), vel.reshape(-1, n),
+                  cat["a"].reshape(-1, n), cat["tau"].reshape(-1, n),
+                  cat["run"].astype(np.int64), rows_in, dropped, runs_dropped, float(rate),
+                  float(rate / keep_every), spec,
+                  "velocities" if vv is not None else "positions")
+
+
+# --- 2. the regressor --------------------------------------------------------------------------
+
+def regressor(model: Any, q: Any, v: Any, a: Any) -> np.ndarray:
+    """The rigid bodies' joint torque regressor of every sample, in the model's joint order.
+
+    Parameters
+    ----------
+    model : UrdfModel
+    q, v, a : array_like, shape (M, n)
+        Positions (rad), velocities (rad/s), accelerations (rad/s²).
+
+    Returns
+    -------
+    ndarray, shape (M, n, 10 nb)
+        ``Y`` with ``τ_rigid = Y π``; ``nb`` bodies of the (reduced) Pinocchio model, body
+        ``b`` moved by Pinocchio joint ``b + 1``.
+
+    Notes
+    -----
+    One ``pinocchio.computeJointTorqueRegressor`` call per sample (about 3-5 µs; Pinocchio
+    has no batched form): the Python around it is the only per-sample loop of the fit, on
+    the decimated samples.
+    """
+    import pinocchio as pin
+
+    pm = model.pin_model
+    data = pm.createData()
+    qv = np.asarray(q, dtype=float)
+    vv = np.asarray(v, dtype=float)
+    av = np.asarray(a, dtype=float)
+    m, n = qv.shape
+    order = np.asarray(model.order)
+    nb = pm.njoints - 1
+    out = np.empty((m, n, 10 * nb))
+    qp = np.empty((m, n))
+    vp = np.empty((m, n))
+    ap = np.empty((m, n))
+    qp[:, order] = qv
+    vp[:, order] = vv
+    ap[:, order] = av
+    for k in range(m):
+        y = pin.computeJointTorqueRegressor(pm, data, qp[k], vp[k], ap[k])
+        out[k] = y[order]
+    return out
+
+
+def joint_columns(v: Any, a: Any) -> np.ndarray:
+    """Per-joint columns ``[diag(q̈), diag(q̇), diag(sgn q̇), I]``, shape (M, n, 4 n)."""
+    vv = np.asarray(v, dtype=float)
+    av = np.asarray(a, dtype=float)
+    m, n = vv.shape
+    out = np.zeros((m, n, 4 * n))
+    idx = np.arange(n)
+    out[:, idx, idx] = av
+    out[:, idx, n + idx] = vv
+    out[:, idx, 2 * n + idx] = np.sign(vv)
+    out[:, idx, 3 * n + idx] = 1.0
+    return out
+
+
+def full_regressor(model: Any, motion: Motion) -> np.ndarray:
+    """``[Y D]`` of a motion, shape (M, n, 10 nb + 4 n)."""
+    return np.concatenate([regressor(model, motion.q, motion.v, motion.a),
+                           joint_columns(motion.v, motion.a)], axis=2)
+
+
+def parameter_names(model: Any) -> list[str]:
+    """Names of the columns of :func:`full_regressor`: ``LINK.m``, ... then ``JOINT.armature``."""
+    pm = model.pin_model
+    bodies = body_links(model)
+    names = [f"{bodies[b]}.{p}" for b in range(pm.njoints - 1) for p in INERTIAL_NAMES]
+    for term in JOINT_TERMS:
+        names += [f"{j}.{term}" for j in model.joints]
+    return names
+
+
+def body_links(model: Any) -> list[str]:
+    """The URDF link carried by each Pinocchio joint of the model (the joint's child link)."""
+    pm = model.pin_model
+    out = [""] * (pm.njoints - 1)
+    for f in pm.frames:
+        if str(f.type).endswith("BODY") and f.parentJoint > 0 and not out[f.parentJoint - 1]:
+            out[f.parentJoint - 1] = f.name
+    return [name or pm.names[b + 1] for b, name in enumerate(out)]
+
+
+def merged_links(model: Any) -> dict[int, list[str]]:
+    """Every URDF link rigidly part of each body (fixed and locked joints merged), body index ->
+    links, the carrying link first."""
+    pm = model.pin_model
+    out: dict[int, list[str]] = {b: [] for b in range(pm.njoints - 1)}
+    for f in pm.frames:
+        if str(f.type).endswith("BODY") and f.parentJoint > 0:
+            out[f.parentJoint - 1].append(f.name)
+    return out
+
+
+# --- 3. base parameters and excitation ---------------------------------------------------------
+
+@dataclass(frozen=True, eq=False)
+class BaseParameters:
+    """The structural base parameters: ``β = π[independent] + K π[dependent]``.
+
+    Attributes
+    ----------
+    independent, dependent : ndarray of int
+        Columns of the full regressor (QR pivot order: the independent ones span it).
+    K : ndarray, shape (r, p - r)
+    rank : int
+    names : list of str
+        The full parameters' names.
+    """
+
+    independent: np.ndarray
+    dependent: np.ndarray
+    K: np.ndarray
+    rank: int
+    names: list[str]
+
+    def of(self, x: Any) -> np.ndarray:
+        """β of a full parameter vector x, shape (r,)."""
+        xv = np.asarray(x, dtype=float)
+        return xv[self.independent] + self.K @ xv[self.dependent]
+
+    def labels(self) -> list[str]:
+        """A readable name per base parameter: its leading column, ``+ ...`` if combined."""
+        out = []
+        for i, c in enumerate(self.independent):
+            extra = np.flatnonzero(np.abs(self.K[i]) > 1e-9)
+            out.append(self.names[c] + (f" (+{extra.size} combined)" if extra.size else ""))
+        return out
+
+
+def base_parameters(model: Any, n_random: int = 400, seed: int = 0,
+                    with_offset: bool = True) -> BaseParameters:
+    """Structural base parameters of the model, from the regressor of random states.
+
+    QR with column pivoting of ``[Y D]`` at ``n_random`` random (q, q̇, q̈) (positions inside
+    the URDF's limits; signs of q̇ random): the rank and the independent columns do not
+    depend on any particular log (Gautier, *Numerical calculation of the base inertial
+    parameters of robots*, 1991).
+
+    Parameters
+    ----------
+    model : UrdfModel
+    n_random : int
+    seed : int
+    with_offset : bool
+        Include the torque offset columns (else they count as dependent with K = 0).
+    """
+    from scipy.linalg import qr
+
+    rng = np.random.default_rng(seed)
+    n = model.n_joints
+    lo = np.where(np.isfinite(model.lower), model.lower, -math.pi)
+    hi = np.where(np.isfinite(model.upper), model.upper, math.pi)
+    q = rng.uniform(lo, hi, (n_random, n))
+    v = rng.uniform(-1.0, 1.0, (n_random, n))
+    a = rng.uniform(-1.0, 1.0, (n_random, n))
+    W = np.concatenate([regressor(model, q, v, a), joint_columns(v, a)], axis=2)
+    W = W.reshape(-1, W.shape[2])
+    p = W.shape[1]
+    usable = np.ones(p, bool)
+    if not with_offset:
+        usable[p - n:] = False
+    cols = np.flatnonzero(usable)
+    _, R, piv = qr(W[:, cols], mode="economic", pivoting=True)
+    d = np.abs(np.diag(R))
+    tol = max(W.shape) * np.finfo(float).eps * 1e3 * d[0]
+    r = int(np.sum(d > tol))
+    ind = cols[piv[:r]]
+    dep = np.setdiff1d(np.arange(p), ind)
+    # K from the regressor itself: W[:, dep] = W[:, ind] K (least squares, exact here)
+    K, *_ = np.linalg.lstsq(W[:, ind], W[:, dep], rcond=None)
+    K[np.abs(K) < 1e-10] = 0.0
+    return BaseParameters(ind, dep, K, r, parameter_names(model))
+
+
+@dataclass(frozen=True)
+class Excitation:
+    """How well a log excites the base parameters.
+
+    Attributes
+    ----------
+    condition : float
+        Condition number of the log's base regressor with each column scaled to unit norm
+        (unit-free).
+    weakest : list of str
+        Base parameters in the direction of the smallest singular values (those the log
+        cannot tell apart), most affected first.
+    rank : int
+        Numerical rank of the log's base regressor.
+    """
+
+    condition: float
+    weakest: list[str]
+    rank: int
+
+
+def excitation(W: np.ndarray, base: BaseParameters) -> Excitation:
+    """Condition of the base regressor ``W[:, independent]`` (rows stacked) of a log."""
+    Wb = W.reshape(-1, W.shape[-1])[:, base.independent]
+    norms = np.linalg.norm(Wb, axis=0)
+    labels = base.labels()
+    dead = norms <= 1e-12 * max(1.0, float(norms.max(initial=0.0)))
+    if dead.any():
+        return Excitation(math.inf, [labels[i] for i in np.flatnonzero(dead)],
+                          int(np.sum(~dead)))
+    s_, vt = np.linalg.svd(Wb / norms, full_matrices=False)[1:]
+    cond = float(s_[0] / s_[-1]) if s_[-1] > 0 else math.inf
+    weak = np.flatnonzero(s_ < s_[0] / 100.0)
+    if not weak.size:
+        weak = np.array([s_.size - 1])
+    score = np.sum(vt[weak] ** 2, axis=0)
+    worst = np.argsort(score)[::-1]
+    picked = [labels[i] for i in worst[:max(3, weak.size)] if score[i] > 0.1]
+    rank = int(np.sum(s_ > s_[0] * 1e-10))
+    return Excitation(cond, picked or [labels[int(worst[0])]], rank)
+
+
+# --- 4. physically consistent parameters -------------------------------------------------------
+
+def pseudo_inertia(pi: Any) -> np.ndarray:
+    """The 4x4 pseudo-inertia ``J = [[½ tr(I) 1 - I, h], [hᵀ, m]]`` of 10 parameters."""
+    m, hx, hy, hz, ixx, ixy, iyy, ixz, iyz, izz = (float(x) for x in pi)
+    I = np.array([[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]])
+    J = np.zeros((4, 4))
+    J[:3, :3] = 0.5 * np.trace(I) * np.eye(3) - I
+    J[:3, 3] = J[3, :3] = (hx, hy, hz)
+    J[3, 3] = m
+    return J
+
+
+def _pi_of_J(J: np.ndarray) -> np.ndarray:
+    S = J[:3, :3]
+    I = np.trace(S) * np.eye(3) - S
+    return np.array([J[3, 3], J[0, 3], J[1, 3], J[2, 3], I[0, 0], I[0, 1], I[1, 1], I[0, 2],
+                     I[1, 2], I[2, 2]])
+
+
+def _U_of(theta: np.ndarray) -> np.ndarray:
+    al, d1, d2, d3, s12, s23, s13, t1, t2, t3 = theta
+    U = np.array([[math.exp(d1), s12, s13, t1],
+                  [0.0, math.exp(d2), s23, t2],
+                  [0.0, 0.0, math.exp(d3), t3],
+                  [0.0, 0.0, 0.0, 1.0]])
+    return math.exp(al) * U
+
+
+def from_log_cholesky(theta: Any) -> np.ndarray:
+    """10 inertial parameters of the log-Cholesky vector ``(α, d1, d2, d3, s12, s23, s13,
+    t1, t2, t3)``: ``J = U Uᵀ``, ``U = e^α [[e^d1, s12, s13, t1], [0, e^d2, s23, t2],
+    [0, 0, e^d3, t3], [0, 0, 0, 1]]`` (Rucker and Wensing, 2022)."""
+    U = _U_of(np.asarray(theta, dtype=float))
+    return _pi_of_J(U @ U.T)
+
+
+def log_cholesky(pi: Any) -> np.ndarray:
+    """The log-Cholesky vector of a physically consistent body (``J ≻ 0``).
+
+    Raises
+    ------
+    FtcParameterError
+        If the pseudo-inertia is not positive definite.
+    """
+    J = pseudo_inertia(pi)
+    # J = U Uᵀ with U upper triangular: the Cholesky factor of the reversed matrix
+    P = np.eye(4)[::-1]
+    try:
+        L = np.linalg.cholesky(P @ J @ P)
+    except np.linalg.LinAlgError:
+        raise FtcParameterError("inertial", f"the body {np.round(pi, 6).tolist()} is not "
+                                            "physically consistent (pseudo-inertia not "
+                                            "positive definite)") from None
+    U = P @ L @ P
+    al = math.log(U[3, 3])
+    Un = U / U[3, 3]
+    return np.array([al, math.log(Un[0, 0]), math.log(Un[1, 1]), math.log(Un[2, 2]),
+                     Un[0, 1], Un[1, 2], Un[0, 2], Un[0, 3], Un[1, 3], Un[2, 3]])
+
+
+def _dpi_dtheta(theta: np.ndarray) -> np.ndarray:
+    """Jacobian of :func:`from_log_cholesky`, shape (10, 10)."""
+    U = _U_of(theta)
+    e = math.exp(theta[0])
+    out = np.empty((10, 10))
+    # dU/dθ_k
+    dUs = [U.copy()]                            # α: U scales by e^α
+    for k, (r, c) in enumerate(((0, 0), (1, 1), (2, 2))):
+        d = np.zeros((4, 4))
+        d[r, c] = U[r, c]
+        dUs.append(d)
+    for (r, c) in ((0, 1), (1, 2), (0, 2), (0, 3), (1, 3), (2, 3)):
+        d = np.zeros((4, 4))
+        d[r, c] = e
+        dUs.append(d)
+    for k, dU in enumerate(dUs):
+        dJ = dU @ U.T + U @ dU.T
+        out[:, k] = _pi_of_J(dJ)
+    return out
+
+
+def consistency(pi: Any) -> dict[str, Any]:
+    """The physical-consistency conditions of one body, each with its margin.
+
+    Returns
+    -------
+    dict
+        ``mass`` (kg), ``com`` (m), ``inertia_com`` (3x3 about the centre of mass),
+        ``principal`` (its eigenvalues, ascending), ``triangle`` (the smallest of
+        ``I_a + I_b - I_c`` over the principal moments), and booleans ``mass_positive``,
+        ``inertia_positive_definite``, ``triangle_inequality``.
+    """
+    m, hx, hy, hz, ixx, ixy, iyy, ixz, iyz, izz = (float(x) for x in pi)
+    I = np.array([[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]])
+    c = np.array([hx, hy, hz]) / m if m != 0 else np.full(3, np.nan)
+    Ic = I - m * (np.dot(c, c) * np.eye(3) - np.outer(c, c)) if m != 0 else I
+    ev = np.linalg.eigvalsh(0.5 * (Ic + Ic.T)) if np.all(np.isfinite(Ic)) else np.full(3, np.nan)
+    tri = float(min(ev[0] + ev[1] - ev[2], ev[0] + ev[2] - ev[1], ev[1] + ev[2] - ev[0]))
+    return {"mass": m, "com": c, "inertia_com": Ic, "principal": ev, "triangle": tri,
+            "mass_positive": bool(m > 0), "inertia_positive_definite": bool(ev[0] > 0),
+            "triangle_inequality": bool(tri > 0)}
+
+
+@dataclass(frozen=True, eq=False)
+class Parameters:
+    """A full parameter set of a model: inertials per body and the per-joint terms.
+
+    Attributes
+    ----------
+    inertial : ndarray, shape (nb, 10)
+        Per body, Pinocchio's order (about the joint origin, joint axes).
+    armature, viscous_friction, coulomb_friction, torque_offset : ndarray, shape (n,)
+    """
+
+    inertial: np.ndarray
+    armature: np.ndarray
+    viscous_friction: np.ndarray
+    coulomb_friction: np.ndarray
+    torque_offset: np.ndarray
+
+    def vector(self) -> np.ndarray:
+        """The full vector in the columns' order of :func:`full_regressor`."""
+        return np.concatenate([self.inertial.reshape(-1), self.armature,
+                               self.viscous_friction, self.coulomb_friction,
+                               self.torque_offset])
+
+    @classmethod
+    def of_vector(cls, x: Any, nb: int, n: int) -> Parameters:
+        """The inverse of :meth:`vector`."""
+        xv = np.asarray(x, dtype=float)
+        k = 10 * nb
+        return cls(xv[:k].reshape(nb, 10).copy(), xv[k:k + n].copy(),
+                   xv[k + n:k + 2 * n].copy(), xv[k + 2 * n:k + 3 * n].copy(),
+                   xv[k + 3 * n:k + 4 * n].copy())
+
+
+def urdf_parameters(model: Any) -> Parameters:
+    """The parameters of a model as built (URDF inertials, its friction, armature, offset)."""
+    pm = model.pin_model
+    inertial = np.array([pm.inertias[b].toDynamicParameters() for b in range(1, pm.njoints)])
+    n = model.n_joints
+    return Parameters(inertial, np.array(getattr(model, "armature", np.zeros(n)), float),
+                      np.array(model.fv, float), np.array(model.fc, float),
+                      np.array(getattr(model, "offset", np.zeros(n)), float))
+
+
+def inertials_of(params: Parameters) -> list[tuple[float, np.ndarray, np.ndarray]]:
+    """(mass, centre of mass, inertia about it) per body, from the parameters."""
+    out = []
+    for pi in params.inertial:
+        info = consistency(pi)
+        out.append((info["mass"], info["com"], info["inertia_com"]))
+    return out
+
+
+@dataclass(frozen=True, eq=False)
+class FitResult:
+    """What :func:`fit` found.
+
+    Attributes
+    ----------
+    params : Parameters
+    base : BaseParameters
+    sigma : ndarray, shape (n,)
+        Residual torque standard deviation per joint of the weighted fit (N·m).
+    cost : float
+    iterations : int
+    prior_weight : float
+    ols_rms : ndarray, shape (n,)
+        Per-joint RMS residual of the unconstrained least squares on the base parameters
+        (N·m): the floor of what any parameter set can reach on these samples.
+    """
+
+    params: Parameters
+    base: BaseParameters
+    sigma: np.ndarray
+    cost: float
+    iterations: int
+    prior_weight: float
+    ols_rms: np.ndarray
+    messages: list[str] = field(default_factory=list)
+
+
+def _prior_scales(pi0: np.ndarray) -> np.ndarray:
+    """Per-parameter scale of a body's prior: its mass, mass x length, mass x length²."""
+    m = max(float(pi0[0]), 1e-3)
+    c = np.linalg.norm(pi0[1:4]) / m
+    ell = max(c, 0.05)
+    return np.array([m, m * ell, m * ell, m * ell] + [m * ell * ell] * 6)
+
+
+def fit(W: np.ndarray, tau: np.ndarray, prior: Parameters, base: BaseParameters, *,
+        prior_weight: float = 1.0, with_offset: bool = True, max_iterations: int = 200,
+        rows: np.ndarray | None = None) -> FitResult:
+    """Physically consistent weighted least squares with a prior toward ``prior``.
+
+    Minimizes ``Σ_k Σ_j ((W x - τ)_kj / σ_j)² + λ Σ_i ((x_i - x0_i) / s_i)²`` over
+    consistent bodies (log-Cholesky) and armature, viscous and Coulomb friction >= 0
+    (softplus of free variables), by Levenberg-Marquardt (MINPACK, through
+    ``scipy.optimize.least_squares``);
+    ``σ_j`` is joint j's residual standard deviation of the unconstrained fit of the base
+    parameters (Gautier's weighting), ``s_i`` a scale per parameter (a body's mass, mass x
+    length and mass x length², length = max(|c|, 5 cm); for the joint terms the joint's
+    RMS torque), ``λ = prior_weight``. The prior only decides what the log leaves open: a
+    deviation of one scale costs as much as one sample one σ off.
+
+    Parameters
+    ----------
+    W : ndarray, shape (M, n, p)
+        The full regressor (:func:`full_regressor`).
+    tau : ndarray, shape (M, n)
+        Measured torques (N·m).
+    prior : Parameters
+        The URDF's parameters (the starting point, and the prior's centre).
+    base : BaseParameters
+    prior_weight : float
+        λ >= 0.
+    with_offset : bool
+        Fit the torque offsets (else they stay at the prior's).
+    rows : ndarray of bool, shape (M, n), optional
+        Which joint equations take part (default all): :func:`moving_rows` leaves out a
+        joint's equations while it is at rest.
+
+    Returns
+    -------
+    FitResult
+    """
+    from scipy.optimize import least_squares
+
+    if not (math.isfinite(prior_weight) and prior_weight >= 0):
+        raise FtcParameterError("prior_weight", f"expected a number >= 0, got {prior_weight!r}")
+    m, n, p = W.shape
+    nb = prior.inertial.shape[0]
+    use = np.ones((m, n), bool) if rows is None else np.asarray(rows, bool)
+    if use.shape != (m, n):
+        raise FtcInputError(f"rows: expected shape ({m}, {n}), got {use.shape}")
+    if not use.any(axis=0).all():
+        idle = [int(j) for j in np.flatnonzero(~use.any(axis=0))]
+        raise FtcInputError(f"joints {idle} never move in the log: nothing to fit them on")
+    W = W * use[:, :, None]
+    y = np.asarray(tau, dtype=float) * use
+    # unconstrained base-parameter fit: the per-joint residual level (weights) and the floor
+    Wb = W[:, :, base.independent]
+    beta, *_ = np.linalg.lstsq(Wb.reshape(-1, base.rank), y.reshape(-1), rcond=None)
+    res = y - Wb @ beta
+    ols_rms = np.sqrt(np.sum(res ** 2, axis=0) / np.maximum(use.sum(axis=0), 1))
+    sigma = np.maximum(ols_rms, 1e-6 * max(1.0, float(np.sqrt(np.mean(y ** 2)))))
+    # weighted rows reduced to p equations by one QR: ||Wx - y||² = ||R x - z||² + const
+    Ww = (W / sigma[None, :, None]).reshape(-1, p)
+    yw = (y / sigma[None, :]).reshape(-1)
+    Qm, R = np.linalg.qr(Ww)
+    z = Qm.T @ yw
+    rest = float(yw @ yw - z @ z)
+    x0 = prior.vector()
+    scales = np.concatenate([np.concatenate([_prior_scales(pi) for pi in prior.inertial]),
+                             np.tile(np.sqrt(np.sum(y ** 2, axis=0) / use.sum(axis=0)) + 1e-3, 4)])
+    sw = math.sqrt(prior_weight)
+    k = 10 * nb
+    free_joint = np.ones(4 * n, bool)
+    if not with_offset:
+        free_joint[3 * n:] = False
+    # start: the URDF's bodies (made strictly consistent), joint terms by linear LS
+    th0 = []
+    for pi in prior.inertial:
+        J = pseudo_inertia(pi)
+        ev = np.linalg.eigvalsh(J)
+        bump = max(0.0, 1e-6 * max(ev[-1], 1e-9) - ev[0])
+        Jp = J + bump * np.eye(4)
+        th0.append(log_cholesky(_pi_of_J(Jp)))
+    th0 = np.concatenate(th0)
+    xin = np.concatenate([np.concatenate([from_log_cholesky(t) for t in th0.reshape(nb, 10)]),
+                          x0[k:]])
+    rj = z - R[:, :k] @ xin[:k]
+    Aj = R[:, k:][:, free_joint]
+    phi, *_ = np.linalg.lstsq(Aj, rj, rcond=None)
+    # armature and friction >= 0 as softplus(u) (smooth, onto (0, inf)): an unconstrained
+    # problem for MINPACK's Levenberg-Marquardt, which needs no SVD per step
+    pos = np.concatenate([np.ones(3 * n, bool), np.zeros(n, bool)])[free_joint]
+    phi = np.where(pos, np.maximum(phi, 1e-6), phi)
+    joint0 = x0[k:].copy()
+
+    def softplus(u: np.ndarray) -> np.ndarray:
+        return np.where(u > 30.0, u, np.log1p(np.exp(np.minimum(u, 30.0))))
+
+    def unpack(u: np.ndarray) -> np.ndarray:
+        x = np.empty(p)
+        for b in range(nb):
+            x[10 * b:10 * b + 10] = from_log_cholesky(u[10 * b:10 * b + 10])
+        xj = joint0.copy()
+        uj = u[k:]
+        xj[free_joint] = np.where(pos, softplus(uj), uj)
+        x[k:] = xj
+        return x
+
+    def residual(u: np.ndarray) -> np.ndarray:
+        x = unpack(u)
+        return np.concatenate([R @ x - z, sw * (x - x0) / scales])
+
+    cols = np.flatnonzero(free_joint)
+
+    def jac(u: np.ndarray) -> np.ndarray:
+        dx = np.zeros((p, u.size))
+        for b in range(nb):
+            dx[10 * b:10 * b + 10, 10 * b:10 * b + 10] = _dpi_dtheta(u[10 * b:10 * b + 10])
+        uj = u[k:]
+        dx[k + cols, k + np.arange(cols.size)] = np.where(pos, 0.5 * (1.0 + np.tanh(0.5 * uj)),
+                                                          1.0)
+        return np.vstack([R @ dx, sw * dx / scales[:, None]])
+
+    uphi = phi.copy()
+    big = pos & (phi > 30.0)
+    small = pos & ~big
+    uphi[small] = np.log(np.expm1(phi[small]))       # softplus⁻¹
+    u0 = np.concatenate([th0, uphi])
+    sol = least_squares(residual, u0, jac=jac, method="lm", x_scale="jac",
+                        max_nfev=max_iterations, xtol=1e-10, ftol=1e-10, gtol=1e-10)
+    x = unpack(sol.x)
+    params = Parameters.of_vector(x, nb, n)
+    msgs = [] if sol.success else [f"least squares stopped early: {sol.message}"]
+    return FitResult(params, base, sigma, float(2 * sol.cost + rest), int(sol.nfev),
+                     float(prior_weight), ols_rms, msgs)
+
+
+def moving_rows(motion: Motion) -> np.ndarray:
+    """Joint equations to fit on, shape (M, n): those of a joint in motion (``q̇ ≠ 0`` after
+    :class:`FilterSpec`'s ``velocity_zero``). A joint at rest holds whatever torque its
+    static friction takes (within ± its breakaway torque, set by how it came to rest: on the
+    UR10e logs ±9 N·m at one pose), which no term of the model knows; fitted, it would pull
+    gravity and offset toward it."""
+    return motion.v != 0.0
+
+
+# --- 5. prediction -----------------------------------------------------------------------------
+
+def predict(W: np.ndarray, params: Parameters) -> np.ndarray:
+    """Torque of ``params`` on the samples of ``W``, shape (M, n) (N·m)."""
+    return W @ params.vector()
+
+
+def rms_by_joint(err: np.ndarray) -> np.ndarray:
+    """RMS over samples per joint, shape (n,)."""
+    return np.sqrt(np.mean(np.asarray(err) ** 2, axis=0))
+
+
+def pooled_rms(err: np.ndarray) -> float:
+    """RMS over samples and joints."""
+    return float(np.sqrt(np.mean(np.asarray(err) ** 2)))
+
+
+def check_joints(log_joints: Sequence[str], model_joints: Sequence[str], source: str) -> None:
+    """Refuse a log whose joints are not the model's (names, matched by name).
+
+    Raises
+    ------
+    FtcInputError
+        Naming the joints the log lacks and those the model lacks.
+    """
+    missing = [j for j in model_joints if j not in log_joints]
+    extra = [j for j in log_joints if j not in model_joints]
+    if missing:
+        raise FtcInputError(f"{source}: the URDF's joints {missing} are not in the log "
+                            f"(the log has {list(log_joints)}; joints the URDF does not have: "
+                            f"{extra or 'none'})")
