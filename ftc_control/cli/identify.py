@@ -82,9 +82,9 @@ def register(sub: Any) -> None:
                         "motion, at least 1 Hz)")
     g.add_argument("--filter-order", type=int, default=4, metavar="N",
                    help="Butterworth order of each pass (default 4)")
-    g.add_argument("--velocity-zero", type=float, default=1e-2, metavar="V",
+    g.add_argument("--velocity-zero", type=float, default=1e-3, metavar="V",
                    help="|qd| below this [rad/s] is rest: sgn(qd) = 0 and the joint's "
-                        "equations are not fitted there (default 0.01)")
+                        "equations are not fitted there (default 0.001)")
     g.add_argument("--prior-weight", type=float, default=100.0, metavar="W",
                    help="weight of the prior toward the URDF's parameters (default 100; 0: "
                         "none)")
@@ -222,7 +222,7 @@ def run(args: argparse.Namespace) -> int:
     for line in IF.summary_lines(ident):
         print(f"  {line}")
     for msg in ident.fit.messages:
-        print(f"ftc identify: warning: {msg}", file=sys.stderr)
+        print(f"  note: {msg}")
     md = _report(out.with_suffix(".md"), ident)
     print(f"  report: {md}")
     if not args.no_figure:

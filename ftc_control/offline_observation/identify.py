@@ -318,7 +318,7 @@ def identify_file(source: str | Path, setup: Setup, *, fmt: str = "auto",
         progress(0.5)
     prior = ID.urdf_parameters(setup.model)
     fit = ID.fit(W, motion.tau, prior, base, prior_weight=prior_weight,
-                 with_offset=with_offset, rows=rows, max_iterations=400)
+                 with_offset=with_offset, rows=rows, max_iterations=300)
     if progress:
         progress(1.0)
     return Identified(setup, log, motion, base, ex, fit, prior, W, rows,
@@ -416,8 +416,8 @@ def identified_document(ident: Identified, urdf_name: str) -> dict[str, Any]:
     shared["urdf_path"] = urdf_name
     shared["joints"] = list(ident.setup.joints)
     shared["gravity"] = [float(g) for g in ident.setup.params["gravity"]]
-    shared["model"] = dict(joint)
-    shared["nominal_model"] = dict(joint)
+    shared["model"] = {k: list(v) for k, v in joint.items()}       # no YAML anchors: ROS's
+    shared["nominal_model"] = {k: list(v) for k, v in joint.items()}   # parser takes none
     # /** first, as a reader expects it
     return {shared_key: out.pop(shared_key), **out}
 

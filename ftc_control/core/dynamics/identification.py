@@ -92,7 +92,7 @@ class FilterSpec:
     order: int = 4
     rate_hz: float = 0.0
     fit_rate_hz: float = 0.0
-    velocity_zero: float = 1e-2
+    velocity_zero: float = 1e-3
 
     def __post_init__(self) -> None:
         for name in ("cutoff_hz", "rate_hz", "fit_rate_hz", "velocity_zero"):
@@ -132,6 +132,7 @@ class Motion:
     v: np.ndarray
     a: np.ndarray
     tau: np.ndarray
+    coulomb: np.ndarray
     run: np.ndarray
     rows_in: int
     rows_dropped: int
@@ -152,8 +153,9 @@ class Motion:
         return (f"Butterworth order {s.order}, cutoff {s.cutoff_hz:g} Hz, forwards and "
                 f"backwards (scipy.signal.sosfiltfilt) on a uniform {self.rate_hz:g} Hz grid "
                 f"(cubic interpolation); velocity from the {self.velocity_source}, "
-                f"acceleration by central differences of the filtered velocity; decimated "
-                f"to {self.fit_rate_hz:g} Hz; |q̇| < {s.velocity_zero:g} rad/s taken as rest")
+                f"acceleration by central differences of the filtered velocity; sgn(q̇) "
+                f"filtered like the torque; decimated to {self.fit_rate_hz:g} Hz; |q̇| < "
+                f"{s.velocity_zero:g} rad/s taken as rest")
 
 
 def _runs(t: np.ndarray) -> list[tuple[int, int]]:
@@ -172,7 +174,7 @@ def _runs(t: np.ndarray) -> list[tuple[int, int]]:
 def auto_cutoff(t: Any, q: Any, factor: float = 9.0) -> float:
     """A cutoff from the motion itself: ``factor`` x the frequency below which 99.9 % of the
     velocity's power lies (Welch's periodogram of the positions' difference on a uniform
-    grid), at least 1 Hz and at most 0.2 x the sample rate.
+    grid, less its white noise floor), at least 1 Hz and at most 0.2 x the sample rate.
 
     The band of q̈ and of the torque the model explains is the motion's (a few times its
     top frequency); above it the torque holds sensor noise and unmodelled resonances that
@@ -199,7 +201,11 @@ def auto_cutoff(t: Any, q: Any, factor: float = 9.0) -> float:
     qu = np.column_stack([np.interp(tu, tv, qv[:, j]) for j in range(qv.shape[1])])
     vel = np.diff(qu, axis=0) * rate
     f, P = welch(vel - vel.mean(axis=0), fs=rate, nperseg=min(4096, vel.shape[0]), axis=0)
-    c = np.cumsum(P.sum(axis=1))
+    P = P.sum(axis=1)
+    # the noise of differenced positions (quantization, sensor noise) is white in the
+    # velocity's spectrum: its floor, the median of the upper half band, is not motion
+    P = np.maximum(P - np.median(P[f > 0.25 * rate]), 0.0) if np.any(f > 0.25 * rate) else P
+    c = np.cumsum(P)
     if not c[-1] > 0:
         return 1.0
     f999 = float(f[min(int(np.searchsorted(c / c[-1], 0.999)), f.size - 1)])
@@ -282,7 +288,8 @@ def prepare_motion(t: Any, q: Any, tau: Any, v: Any = None,
     keep_every = max(1, int(round(rate / fit_rate)))
     sos = butter(spec.order, spec.cutoff_hz / nyq, output="sos")
     edge = int(math.ceil(3.0 * rate / spec.cutoff_hz))   # transient of the two passes
-    out: dict[str, list[np.ndarray]] = {k: [] for k in ("t", "q", "v", "a", "tau", "run")}
+    out: dict[str, list[np.ndarray]] = {k: [] for k in ("t", "q", "v", "a", "tau", "sg",
+                                                        "run")}
     runs_dropped = 0
     pieces = []
     for i0, i1 in _runs(tv):
@@ -303,8 +310,10 @@ def prepare_motion(t: Any, q: Any, tau: Any, v: Any = None,
         else:
             vf = np.gradient(qf, 1.0 / rate, axis=0)
         af = np.gradient(vf, 1.0 / rate, axis=0)
+        sg = sosfiltfilt(sos, np.where(np.abs(vf) < spec.velocity_zero, 0.0, np.sign(vf)),
+                         axis=0)
         sel = slice(edge, tu.size - edge, keep_every)
-        for k, arr in (("t", tu), ("q", qf), ("v", vf), ("a", af), ("tau", tauf)):
+        for k, arr in (("t", tu), ("q", qf), ("v", vf), ("a", af), ("tau", tauf), ("sg", sg)):
             out[k].append(arr[sel])
         out["run"].append(np.full(tu[sel].size, r))
     if not out["t"]:
@@ -316,6 +325,7 @@ def prepare_motion(t: Any, q: Any, tau: Any, v: Any = None,
     vel = np.where(np.abs(vel) < spec.velocity_zero, 0.0, vel)
     return Motion(cat["t"], cat["q"].reshape(-1, n), vel.reshape(-1, n),
                   cat["a"].reshape(-1, n), cat["tau"].reshape(-1, n),
+                  cat["sg"].reshape(-1, n),
                   cat["run"].astype(np.int64), rows_in, dropped, runs_dropped, float(rate),
                   float(rate / keep_every), spec,
                   "velocities" if vv is not None else "positions")
@@ -367,8 +377,9 @@ def regressor(model: Any, q: Any, v: Any, a: Any) -> np.ndarray:
     return out
 
 
-def joint_columns(v: Any, a: Any) -> np.ndarray:
-    """Per-joint columns ``[diag(q̈), diag(q̇), diag(sgn q̇), I]``, shape (M, n, 4 n)."""
+def joint_columns(v: Any, a: Any, coulomb: Any = None) -> np.ndarray:
+    """Per-joint columns ``[diag(q̈), diag(q̇), diag(sgn q̇), I]``, shape (M, n, 4 n);
+    ``coulomb`` replaces ``sgn q̇`` (the filtered sign of :class:`Motion`)."""
     vv = np.asarray(v, dtype=float)
     av = np.asarray(a, dtype=float)
     m, n = vv.shape
@@ -376,7 +387,7 @@ def joint_columns(v: Any, a: Any) -> np.ndarray:
     idx = np.arange(n)
     out[:, idx, idx] = av
     out[:, idx, n + idx] = vv
-    out[:, idx, 2 * n + idx] = np.sign(vv)
+    out[:, idx, 2 * n + idx] = np.sign(vv) if coulomb is None else np.asarray(coulomb, float)
     out[:, idx, 3 * n + idx] = 1.0
     return out
 
@@ -384,7 +395,7 @@ def joint_columns(v: Any, a: Any) -> np.ndarray:
 def full_regressor(model: Any, motion: Motion) -> np.ndarray:
     """``[Y D]`` of a motion, shape (M, n, 10 nb + 4 n)."""
     return np.concatenate([regressor(model, motion.q, motion.v, motion.a),
-                           joint_columns(motion.v, motion.a)], axis=2)
+                           joint_columns(motion.v, motion.a, motion.coulomb)], axis=2)
 
 
 def parameter_names(model: Any) -> list[str]:
@@ -563,11 +574,15 @@ def _pi_of_J(J: np.ndarray) -> np.ndarray:
 
 def _U_of(theta: np.ndarray) -> np.ndarray:
     al, d1, d2, d3, s12, s23, s13, t1, t2, t3 = theta
-    U = np.array([[math.exp(d1), s12, s13, t1],
-                  [0.0, math.exp(d2), s23, t2],
-                  [0.0, 0.0, math.exp(d3), t3],
+
+    def ex(x: float) -> float:     # a trial step far out must not overflow
+        return math.exp(min(max(x, -300.0), 60.0))
+
+    U = np.array([[ex(d1), s12, s13, t1],
+                  [0.0, ex(d2), s23, t2],
+                  [0.0, 0.0, ex(d3), t3],
                   [0.0, 0.0, 0.0, 1.0]])
-    return math.exp(al) * U
+    return ex(al) * U
 
 
 def from_log_cholesky(theta: Any) -> np.ndarray:
@@ -605,7 +620,7 @@ def log_cholesky(pi: Any) -> np.ndarray:
 def _dpi_dtheta(theta: np.ndarray) -> np.ndarray:
     """Jacobian of :func:`from_log_cholesky`, shape (10, 10)."""
     U = _U_of(theta)
-    e = math.exp(theta[0])
+    e = math.exp(min(max(float(theta[0]), -300.0), 60.0))
     out = np.empty((10, 10))
     # dU/dθ_k
     dUs = [U.copy()]                            # α: U scales by e^α
@@ -803,20 +818,26 @@ def fit(W: np.ndarray, tau: np.ndarray, prior: Parameters, base: BaseParameters,
     free_joint = np.ones(4 * n, bool)
     if not with_offset:
         free_joint[3 * n:] = False
-    # start: the URDF's bodies (made strictly consistent), joint terms by linear LS
+    # start: the same problem without the consistency constraints (linear least squares,
+    # closed form), each body then moved into the consistent set (eigenvalues of its
+    # pseudo-inertia clipped to 1e-4 of the largest); where it is consistent already the
+    # start is the optimum. (Started from the URDF instead, a body near the set's edge has
+    # log-Cholesky coordinates where the cost is flat, and the search crawls.)
+    free = np.concatenate([np.ones(k, bool), free_joint])
+    A = np.vstack([R[:, free], sw * np.diag(1.0 / scales[free])]) if sw > 0 else R[:, free]
+    rhs = np.concatenate([z - R[:, ~free] @ x0[~free], sw * x0[free] / scales[free]]) \
+        if sw > 0 else z - R[:, ~free] @ x0[~free]
+    xl = x0.copy()
+    xl[free] = np.linalg.lstsq(A, rhs, rcond=None)[0]
     th0 = []
-    for pi in prior.inertial:
-        J = pseudo_inertia(pi)
-        ev = np.linalg.eigvalsh(J)
-        bump = max(0.0, 1e-6 * max(ev[-1], 1e-9) - ev[0])
-        Jp = J + bump * np.eye(4)
-        th0.append(log_cholesky(_pi_of_J(Jp)))
+    for b in range(nb):
+        J = pseudo_inertia(xl[10 * b:10 * b + 10])
+        ev, vec = np.linalg.eigh(J)
+        top = max(float(ev[-1]), 1e-9)
+        ev = np.maximum(ev, 1e-4 * top)
+        th0.append(log_cholesky(_pi_of_J((vec * ev) @ vec.T)))
     th0 = np.concatenate(th0)
-    xin = np.concatenate([np.concatenate([from_log_cholesky(t) for t in th0.reshape(nb, 10)]),
-                          x0[k:]])
-    rj = z - R[:, :k] @ xin[:k]
-    Aj = R[:, k:][:, free_joint]
-    phi, *_ = np.linalg.lstsq(Aj, rj, rcond=None)
+    phi = xl[k:][free_joint]
     # armature and friction >= 0 as softplus(u) (smooth, onto (0, inf)): an unconstrained
     # problem for MINPACK's Levenberg-Marquardt, which needs no SVD per step
     pos = np.concatenate([np.ones(3 * n, bool), np.zeros(n, bool)])[free_joint]
@@ -836,9 +857,13 @@ def fit(W: np.ndarray, tau: np.ndarray, prior: Parameters, base: BaseParameters,
         x[k:] = xj
         return x
 
+    costs: list[float] = []
+
     def residual(u: np.ndarray) -> np.ndarray:
         x = unpack(u)
-        return np.concatenate([R @ x - z, sw * (x - x0) / scales])
+        r = np.concatenate([R @ x - z, sw * (x - x0) / scales])
+        costs.append(float(r @ r))
+        return r
 
     cols = np.flatnonzero(free_joint)
 
@@ -857,10 +882,16 @@ def fit(W: np.ndarray, tau: np.ndarray, prior: Parameters, base: BaseParameters,
     uphi[small] = np.log(np.expm1(phi[small]))       # softplus⁻¹
     u0 = np.concatenate([th0, uphi])
     sol = least_squares(residual, u0, jac=jac, method="lm", x_scale="jac",
-                        max_nfev=max_iterations, xtol=1e-10, ftol=1e-10, gtol=1e-10)
+                        max_nfev=max_iterations, xtol=1e-9, ftol=1e-9, gtol=1e-10)
     x = unpack(sol.x)
     params = Parameters.of_vector(x, nb, n)
-    msgs = [] if sol.success else [f"least squares stopped early: {sol.message}"]
+    msgs = []
+    if not sol.success:
+        # the evaluation limit: say how far the cost still moved over the last fifth
+        tail = costs[int(0.8 * len(costs)):]
+        change = (max(tail) - min(tail)) / max(min(tail) + rest, 1e-300) if tail else 0.0
+        msgs.append(f"the search stopped at its limit of {max_iterations} evaluations; the "
+                    f"cost changed by {change:.1e} (relative) over the last fifth")
     return FitResult(params, base, sigma, float(2 * sol.cost + rest), int(sol.nfev),
                      float(prior_weight), ols_rms, msgs)
 

@@ -1,0 +1,109 @@
+"""A simulated Panda log with torques: a known "true" robot that differs from the URDF.
+
+The true robot is example-robot-data's Panda with changed inertials (masses and inertias
+scaled per link, a 0.6 kg tool in the hand), viscous and Coulomb friction, rotor inertia
+(armature) and torque-sensor offsets. It follows a Fourier excitation (5 harmonics of
+0.1 Hz per joint, inside the joint and velocity limits); its torque is the true model's
+inverse dynamics (Pinocchio's RNEA with its armature, plus friction and offset), measured
+with white noise, and its positions are quantized by an encoder and noisy. Nothing of the
+identification is used to make it: the regressor's fit must find this robot.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ftc_control.core.dynamics.urdf import (Inertial, ModelChanges, build_urdf_model,
+                                            resolve_package_uri)
+
+PANDA_URI = "package://example-robot-data/robots/panda_description/urdf/panda.urdf"
+JOINTS = tuple(f"panda_joint{i}" for i in range(1, 8))
+LINKS = tuple(f"panda_link{i}" for i in range(1, 8))
+#: The true robot's differences from the URDF.
+MASS_SCALE = (1.08, 0.93, 1.12, 0.9, 1.15, 0.88, 1.1)
+INERTIA_SCALE = (1.2, 0.85, 1.1, 1.25, 0.8, 1.3, 0.9)
+VISCOUS = (0.6, 0.5, 0.55, 0.45, 0.2, 0.15, 0.1)
+COULOMB = (0.8, 0.7, 0.6, 0.65, 0.3, 0.25, 0.2)
+ARMATURE = (0.3, 0.3, 0.25, 0.25, 0.1, 0.1, 0.08)
+OFFSET = (0.4, -0.6, 0.3, 0.5, -0.2, 0.15, -0.1)
+TOOL = Inertial(0.6, (0.0, 0.02, 0.05), (0.002, 0.0, 0.0, 0.002, 0.0, 0.001))
+
+
+def urdf_text() -> str:
+    """example-robot-data's panda.urdf."""
+    return resolve_package_uri(PANDA_URI).read_text()
+
+
+def nominal_model():  # noqa: ANN201
+    """The URDF's Panda, no friction: the identification's prior."""
+    z = (0.0,) * 7
+    return build_urdf_model(urdf_text(), "panda.urdf", JOINTS,
+                            ModelChanges(viscous_friction=z, coulomb_friction=z))
+
+
+def true_model(*, friction: bool = True, armature: bool = True, offset: bool = True):  # noqa: ANN201
+    """The simulated robot (see the module docstring)."""
+    z = (0.0,) * 7
+    return build_urdf_model(urdf_text(), "panda (true)", JOINTS, ModelChanges(
+        links=LINKS, mass_scale=MASS_SCALE, inertia_scale=INERTIA_SCALE,
+        payload_link="panda_hand", payload=TOOL,
+        viscous_friction=VISCOUS if friction else z, coulomb_friction=COULOMB if friction else z,
+        armature=ARMATURE if armature else z, torque_offset=OFFSET if offset else z))
+
+
+def excitation(t: np.ndarray, seed: int = 0, scale: float = 1.0
+               ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """A Fourier excitation of the 7 joints: q, q̇, q̈ of shape (N, 7), inside the Panda's
+    limits (centre of each range, 35 % of its half-width) and below 1.5 rad/s."""
+    model = nominal_model()
+    rng = np.random.default_rng(seed)
+    w0 = 2 * np.pi * 0.1
+    k = np.arange(1, 6)
+    mid = 0.5 * (model.lower + model.upper)
+    half = 0.5 * (model.upper - model.lower)
+    q = np.empty((t.size, 7))
+    v = np.empty_like(q)
+    a = np.empty_like(q)
+    for j in range(7):
+        ca, cb = rng.normal(size=5) / k, rng.normal(size=5) / k
+        s, c = np.sin(np.outer(t, k * w0)), np.cos(np.outer(t, k * w0))
+        pos = s @ ca + c @ cb
+        vel = (c @ (ca * k * w0)) - (s @ (cb * k * w0))
+        acc = -(s @ (ca * (k * w0) ** 2)) - (c @ (cb * (k * w0) ** 2))
+        gain = min(0.35 * half[j] / np.max(np.abs(pos)), 1.5 / np.max(np.abs(vel))) * scale
+        q[:, j] = mid[j] + gain * pos
+        v[:, j] = gain * vel
+        a[:, j] = gain * acc
+    return q, v, a
+
+
+@dataclass(frozen=True)
+class PandaLog:
+    """A simulated log: time, measured q and τ, and the truth beside them."""
+
+    t: np.ndarray
+    q: np.ndarray
+    tau: np.ndarray
+    q_true: np.ndarray
+    v_true: np.ndarray
+    a_true: np.ndarray
+    tau_true: np.ndarray
+    tau_noise: float
+    q_quantum: float
+
+
+def panda_log(duration: float = 30.0, rate: float = 1000.0, *, seed: int = 0,
+              tau_noise: float = 0.05, counts_per_rev: int = 2 ** 18,
+              q_noise: float = 2e-5, model=None) -> PandaLog:  # noqa: ANN001
+    """The true robot on the excitation, sampled at ``rate``: τ measured with white noise of
+    ``tau_noise`` N·m, q quantized to ``counts_per_rev`` and with noise ``q_noise`` rad."""
+    truth = true_model() if model is None else model
+    t = np.arange(int(duration * rate)) / rate
+    q, v, a = excitation(t, seed)
+    tau = np.array([truth.inverse(q[k], v[k], a[k]) for k in range(t.size)])
+    rng = np.random.default_rng(seed + 1)
+    quantum = 2 * np.pi / counts_per_rev
+    qm = np.round((q + rng.normal(0.0, q_noise, q.shape)) / quantum) * quantum
+    taum = tau + rng.normal(0.0, tau_noise, tau.shape)
+    return PandaLog(t, qm, taum, q, v, a, tau, tau_noise, quantum)
