@@ -196,7 +196,6 @@ def read_torques(source: str | Path, setup: Setup, *, fmt: str = "auto",
     """
     src = Path(source)
     n = len(setup.joints)
-    scale = parse_scale(effort_scale, n)
     try:
         log: JointLog = read_log(src, setup.joints, fmt=fmt, topic=topic, csv=csv)
     except FtcInputError as exc:
@@ -210,6 +209,7 @@ def read_torques(source: str | Path, setup: Setup, *, fmt: str = "auto",
                             "(a bag's JointState effort field is empty; for a CSV give "
                             "--effort-cols, and --effort-scale for currents): ftc identify "
                             "fits the model to measured torques")
+    scale = parse_scale(effort_scale, n)
     if velocities not in ("auto", "log", "positions"):
         raise FtcParameterError("--velocities", f"expected auto, log or positions, got "
                                                 f"{velocities!r}")

@@ -1,0 +1,177 @@
+"""``ftc identify`` on the UR10e logs (identified on the 50 s file, validated on the two
+others), the shipped config/ur10e_identified.yaml against what the command writes, the
+identified model's physical consistency, and bad input."""
+from __future__ import annotations
+
+import re
+import xml.etree.ElementTree as ET
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+from ftc_control.cli.main import main
+from ftc_control.core.dynamics import identification as ID
+from ftc_control.core.simulation.scenario import config_dir
+from ftc_control.offline_observation import CsvColumns
+from ftc_control.offline_observation import identify as IF
+
+UR = "ur10e-mamedov2020"
+FIT = "ur-20_02_12-50sec_12harm.csv"
+VALIDATION = ("ur-20_01_17-ptp_10_points.csv", "ur-20_01_22-joint_1.csv")
+#: Drive gains (N·m/A) of the dataset's SOURCE.md: torque = gain x actual_current.
+GAINS = "10.0,10.6956,8.4566,9.0029,9.4800,10.1232"
+COLS = ["--position-cols", "1-6", "--velocity-cols", "7-12", "--effort-cols", "13-18",
+        "--effort-scale", GAINS]
+CSV = CsvColumns(position_cols=list(range(1, 7)), velocity_cols=list(range(7, 13)),
+                 effort_cols=list(range(13, 19)))
+
+
+def _command(data: Path, out: Path) -> list[str]:
+    """The command that wrote config/ur10e_identified.yaml (docs/identification.md)."""
+    return ["identify", str(data / UR / FIT), "--params", str(config_dir() / "ur10e_kalman.yaml"),
+            "--urdf", str(data / UR / "ur10e.urdf"), "--output", str(out), *COLS, "--quiet"]
+
+
+@pytest.fixture(scope="module")
+def written(tmp_path_factory):  # noqa: ANN001, ANN201
+    from conftest import SHARED_DATA
+    if not (SHARED_DATA / UR / FIT).is_file():
+        pytest.skip(f"shared data not found at {SHARED_DATA}")
+    out = tmp_path_factory.mktemp("identify") / "ur10e_identified.yaml"
+    assert main(_command(SHARED_DATA, out)) == 0
+    return SHARED_DATA, out
+
+
+def _numbers(text: str) -> list[float]:
+    return [float(x) for x in re.findall(r"-?\d+\.\d+(?:e[-+]?\d+)?", text)]
+
+
+def test_shipped_file_is_what_the_command_writes(written) -> None:  # noqa: ANN001
+    """config/ur10e_identified.yaml and .urdf equal the command's output (numbers to 1e-5,
+    everything else exactly)."""
+    _, out = written
+    for suffix in (".yaml", ".urdf"):
+        got = out.with_suffix(suffix).read_text()
+        shipped = (config_dir() / f"ur10e_identified{suffix}").read_text()
+        strip = r"-?\d+\.\d+(?:e[-+]?\d+)?"
+        assert re.sub(strip, "#", got) == re.sub(strip, "#", shipped)
+        np.testing.assert_allclose(_numbers(got), _numbers(shipped), rtol=1e-5, atol=1e-9)
+    assert out.with_suffix(".md").is_file() and out.with_suffix(".png").is_file()
+
+
+def test_identified_ur10e_predicts_the_validation_logs(written, capsys) -> None:  # noqa: ANN001
+    """Pooled torque RMS at most 0.3 x the URDF's on each validation file, and no joint worse
+    than the URDF's (the issue's target)."""
+    data, _ = written
+    setup = IF.load_setup(config_dir() / "ur10e_identified.yaml")
+    spec = ID.FilterSpec(**{k: v for k, v in IF.spec_of(config_dir() / "ur10e_identified.yaml")
+                            .items() if k in ("cutoff_hz", "order", "velocity_zero")})
+    for name in VALIDATION:
+        val = IF.validate_file(data / UR / name, setup, csv=CSV, effort_scale=GAINS, spec=spec)
+        ru, ri = val.rms("urdf"), val.rms("identified")
+        assert val.pooled("identified") <= 0.3 * val.pooled("urdf"), (name, ri, ru)
+        assert np.all(ri <= ru), (name, ri / ru)
+    # the command says the same
+    assert main(["identify", "--validate", str(data / UR / VALIDATION[1]), "--params",
+                 str(config_dir() / "ur10e_identified.yaml"), *COLS]) == 0
+    text = capsys.readouterr().out
+    assert "pooled" in text and "shoulder_pan_joint" in text
+
+
+def test_identified_ur10e_is_physically_consistent() -> None:
+    """Each body of the shipped identified URDF: mass > 0, inertia about the centre of mass
+    positive definite, triangle inequality; armature and friction >= 0."""
+    setup = IF.load_setup(config_dir() / "ur10e_identified.yaml")
+    params = ID.urdf_parameters(setup.model)
+    for pi in params.inertial:
+        c = ID.consistency(pi)
+        assert c["mass"] > 0
+        assert c["principal"][0] > 0
+        ev = c["principal"]
+        assert ev[0] + ev[1] > ev[2] and ev[0] + ev[2] > ev[1] and ev[1] + ev[2] > ev[0]
+    assert np.all(params.armature >= 0) and np.all(params.viscous_friction >= 0)
+    assert np.all(params.coulomb_friction >= 0)
+    # the URDF's inertials of every link that changed are recorded in the identified URDF
+    text = (config_dir() / "ur10e_identified.urdf").read_text()
+    before = IF.original_inertials(text)
+    assert before and "upper_arm_link" in before
+    ET.fromstring(text.split("\n", 1)[1])   # valid XML
+
+
+def test_identified_file_is_a_params_file_for_every_node() -> None:
+    """The observer's and the other nodes' tables take the identified model (/** keys)."""
+    from ftc_control.core.simulation import scenario as S
+    from ftc_control.offline_observation import load_observer_settings
+
+    path = config_dir() / "ur10e_identified.yaml"
+    doc = yaml.safe_load(path.read_text())
+    settings = load_observer_settings(path)
+    assert settings.joints[0] == "shoulder_pan_joint"
+    shared = doc["/**"]["ros__parameters"]
+    for node, prefix in (("plant_simulator", "model"), ("ftc_controller", "nominal_model"),
+                         ("velocity_observer", "nominal_model")):
+        values = S.flatten(shared)
+        values = {k: v for k, v in values.items() if k in {s.name for s in S.TABLES[node]}}
+        if node == "plant_simulator":
+            values["initial_position"] = [0.0, -1.57, 0.0, -1.57, 0.0, 0.0]
+            values["initial_velocity"] = [0.0] * 6
+            values["disturbance.amplitude"] = [0.0] * 6
+        if node == "ftc_controller":
+            values.update({"reference.amplitude": [0.0] * 6, "reference.phase": [0.0] * 6,
+                           "reference.offset": [0.0, -1.57, 0.0, -1.57, 0.0, 0.0],
+                           **{k: [1.0] * 6 for k in ("k1", "k2", "k3", "kp", "kd")}})
+        checked = S.validate_node(node, values, (path.parent,))
+        model = S.model_of(checked, prefix)
+        np.testing.assert_allclose(model.armature, shared[prefix]["armature"])
+        np.testing.assert_allclose(model.offset, shared[prefix]["torque_offset"])
+
+
+def _cli_error(args: list[str], capsys) -> str:  # noqa: ANN001
+    assert main(args) == 2
+    return capsys.readouterr().err
+
+
+def test_bad_input_names_the_problem(shared_data, tmp_path, capsys) -> None:  # noqa: ANN001
+    data = shared_data / UR
+    base = ["--params", str(config_dir() / "ur10e_kalman.yaml"), "--urdf",
+            str(data / "ur10e.urdf"), "--quiet"]
+    # a log without torques
+    err = _cli_error(["identify", str(data / FIT), *base, "-o", str(tmp_path / "a.yaml"),
+                      "--position-cols", "1-6"], capsys)
+    assert "no joint torques" in err and "--effort-cols" in err
+    # too little excitation: only joint 1 moves
+    err = _cli_error(["identify", str(data / VALIDATION[1]), *base, "-o",
+                      str(tmp_path / "b.yaml"), *COLS], capsys)
+    assert "too little excitation" in err and "shoulder_lift_joint" in err
+    # a condition number above the stated limit names the weakest parameters
+    err = _cli_error(["identify", str(data / FIT), *base, "-o", str(tmp_path / "c.yaml"), *COLS,
+                      "--max-condition", "5"], capsys)
+    assert "above the limit 5" in err and "not identifiable from this motion:" in err
+    # a URDF whose joints are not the log's
+    panda = "package://example-robot-data/robots/panda_description/urdf/panda.urdf"
+    from ftc_control.core.dynamics.urdf import resolve_package_uri
+    err = _cli_error(["identify", str(data / FIT), "--params",
+                      str(config_dir() / "panda_observer.yaml"), "--urdf",
+                      str(resolve_package_uri(panda)), "-o", str(tmp_path / "d.yaml"), *COLS,
+                      "--quiet"], capsys)
+    assert "panda_joint" in err and "URDF's joints" in err
+    assert not any(tmp_path.iterdir())   # nothing half-written
+
+
+def test_non_finite_rows_are_skipped_and_counted(shared_data, tmp_path, capsys) -> None:  # noqa: ANN001
+    lines = (shared_data / UR / FIT).read_text().splitlines()
+    for k in (1000, 2000, 3000):
+        cells = lines[k].split(",")
+        cells[14] = "nan"
+        lines[k] = ",".join(cells)
+    log = tmp_path / "log.csv"
+    log.write_text("\n".join(lines) + "\n")
+    out = tmp_path / "id.yaml"
+    assert main(["identify", str(log), "--params", str(config_dir() / "ur10e_kalman.yaml"),
+                 "--urdf", str(shared_data / UR / "ur10e.urdf"), "-o", str(out), *COLS,
+                 "--quiet", "--no-figure"]) == 0
+    text = capsys.readouterr().out
+    assert "3 with a non-finite value" in text
+    assert "3 with a non-finite value" in out.read_text()
