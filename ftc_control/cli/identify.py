@@ -70,9 +70,6 @@ def register(sub: Any) -> None:
                    help="the robot's URDF file, instead of the params file's (with --validate: "
                         "the URDF to compare with)")
     add_input_arguments(p)
-    p.add_argument("--effort-scale", metavar="K1,K2,...",
-                   help="factor(s) from the effort columns to joint torque [N·m], one per joint "
-                        "or one for all (e.g. drive gains [N·m/A] times currents)")
     g = p.add_argument_group("identification")
     g.add_argument("--velocities", choices=("auto", "log", "positions"), default="auto",
                    help="where velocities come from: the log's (auto, when every sample has "

@@ -81,6 +81,10 @@ def add_input_arguments(p: argparse.ArgumentParser) -> None:
                    help="measured velocity columns, one per position column (optional)")
     g.add_argument("--effort-cols", metavar="COLS",
                    help="measured effort (torque) columns, one per position column (optional)")
+    p.add_argument("--effort-scale", metavar="K1,K2,...",
+                   help="factor(s) from the log's efforts to joint torque [N·m], one per joint "
+                        "or one for all (e.g. drive gains [N·m/A] when the efforts are motor "
+                        "currents); default 1")
     g.add_argument("--names", metavar="A,B,...",
                    help="joint names of the position columns (default: the params file's "
                         "joints when the counts match and there is no header row, else the "
@@ -147,13 +151,17 @@ def run(args: argparse.Namespace) -> int:
     from ftc_control.core.observers import timebase as T
     from ftc_control.offline_observation import load_observer_settings, observe_file
 
+    from ftc_control.offline_observation.identify import parse_scale
+
     settings = load_observer_settings(args.params)
     progress = Progress(f"ftc observe {Path(args.input).name}", enabled=not args.quiet)
+    scale = (None if args.effort_scale is None
+             else parse_scale(args.effort_scale, len(settings.joints)))
     try:
         done = observe_file(args.input, args.output, settings, fmt=args.format,
                             topic=args.topic, csv=csv_columns(args),
                             compression=None if args.compression == "none" else "zstd",
-                            copy=not args.no_copy, progress=progress)
+                            copy=not args.no_copy, progress=progress, effort_scale=scale)
     except FtcParameterError as exc:
         if exc.name in _OPTION_OF:  # a CSV layout field: name the option that set it
             raise FtcParameterError(_OPTION_OF[exc.name], str(exc).split(": ", 1)[-1]) \

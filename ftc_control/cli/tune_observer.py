@@ -57,8 +57,19 @@ def register(sub: Any) -> None:
                    help="params file to write (must not exist, unless --force)")
     add_input_arguments(p)
     g = p.add_argument_group("tuning")
-    g.add_argument("--observer-type", choices=("kalman", "model_free"), default="kalman",
-                   help="observer the written file runs (both are tuned; default kalman)")
+    g.add_argument("--observer-type", choices=("kalman", "model_free", "finite_time",
+                                               "sliding_mode"), default="kalman",
+                   help="observer the written file runs (default kalman); finite_time (27) "
+                        "and sliding_mode (43) use the params file's model and the log's "
+                        "torques: their gains follow from a bound on what the model leaves")
+    g.add_argument("--model-input", action="store_true",
+                   help="kalman with the model's acceleration U = M0^-1 (tau - h0) as its "
+                        "input (needs torques in the log and a model: urdf_path, e.g. from "
+                        "ftc identify)")
+    g.add_argument("--torque-source", choices=("effort", "topic"), default=None,
+                   help="model-based: the log's measured efforts, or /ftc_controller/torque "
+                        "(default: the params file's; effort for a log with efforts and no "
+                        "torque commands)")
     g.add_argument("--model", choices=("constant_acceleration", "constant_jerk"),
                    default="constant_acceleration",
                    help="the Kalman filter's motion model (default constant_acceleration)")
@@ -133,15 +144,22 @@ def run(args: argparse.Namespace) -> int:
         raise FtcParameterError("--output", f"'{out}' exists already: choose another "
                                             "TUNED.yaml or pass --force (nothing was "
                                             "overwritten)")
+    from ftc_control.offline_observation.identify import parse_scale
+
     settings = load_observer_settings(args.params)
     doc = S.read_params_file(Path(args.params))
     progress = Progress(f"ftc tune-observer {Path(args.input).name}", enabled=not args.quiet)
+    model_based = args.model_input or args.observer_type in ("finite_time", "sliding_mode")
+    scale = (None if args.effort_scale is None
+             else parse_scale(args.effort_scale, len(settings.joints)))
     try:
         done = tune_file(args.input, settings, fmt=args.format, topic=args.topic,
                          csv=csv_columns(args), model=args.model, maneuver_gate=args.gate,
-                         margin=args.margin, max_samples=args.max_samples, progress=progress)
+                         margin=args.margin, max_samples=args.max_samples, progress=progress,
+                         model_based=model_based, torque_source=args.torque_source,
+                         effort_scale=scale)
         write_tuned_params(out, done, doc, observer_type=args.observer_type,
-                           overwrite=args.force)
+                           overwrite=args.force, model_input=args.model_input)
     except FtcParameterError as exc:
         if exc.name in _OPTION_OF:
             raise FtcParameterError(_OPTION_OF[exc.name], str(exc).split(": ", 1)[-1]) \
@@ -170,6 +188,16 @@ def run(args: argparse.Namespace) -> int:
     what = "acceleration" if done.order == 1 else "jerk"
     print(f"  model-free (order {done.order}): bound {done.bound:g} = {done.margin:g} x the "
           f"largest smoothed |{what}| {float(np.max(done.peak)):.3g}")
+    mb = done.model_based
+    if mb is not None:
+        print(f"  model-based (torques: {mb.torque_source}, {mb.missing} samples without): "
+              "F^ = U = M0(q)^-1 (tau - h0(q, v))")
+        print(f"    {'joint':<{width}}  {'KF+U noise':>10}  {'pred. RMS':>9}  {'|qdd-U|':>8}  "
+              f"{'|qdd|':>7}  {'bound':>6}")
+        for j, name in enumerate(done.joints):
+            f = mb.kalman.joints[j]
+            print(f"    {name:<{width}}  {f.process_noise:10.4g}  {f.rms_innovation:9.3g}  "
+                  f"{mb.peak[j]:8.3g}  {mb.accel_peak[j]:7.3g}  {mb.bound[j]:6.3g}")
     if not args.no_figure:
         png = figure(out.with_suffix(".png"), done)
         print(f"  figure: {png}")

@@ -104,7 +104,8 @@ def observe_file(source: str | Path, output: str | Path, settings: ObserverSetti
                  fmt: str = "auto", topic: str = "/joint_states",
                  csv: CsvColumns | None = None, compression: str | None = None,
                  copy: bool = True,
-                 progress: Callable[[float], None] | None = None) -> Outcome:
+                 progress: Callable[[float], None] | None = None,
+                 effort_scale: np.ndarray | None = None) -> Outcome:
     """Run the observer of ``settings`` over a bag or CSV log into a new bag.
 
     Parameters
@@ -125,6 +126,8 @@ def observe_file(source: str | Path, output: str | Path, settings: ObserverSetti
         Chunk compression of the output.
     copy : bool
         Also copy the input's positions to ``/joint_states`` of the output.
+    effort_scale : numpy.ndarray, shape (n,), optional
+        Factor from the log's efforts to joint torque (N·m), e.g. drive gains for currents.
     progress : callable, optional
         Called with the fraction done, in [0, 1].
 
@@ -166,7 +169,10 @@ def observe_file(source: str | Path, output: str | Path, settings: ObserverSetti
     elif settings.model_based and log.tau is None:
         warn.append(f"no {TORQUE_TOPIC} in the input: F̂ = 0 in the {settings.observer_type} "
                     "observer (its model term needs the torque command)")
-    est = observe(settings, log.t, log.q, effort=log.effort, tau_t=log.tau_t, tau=log.tau,
+    effort = log.effort
+    if effort is not None and effort_scale is not None:
+        effort = effort * np.asarray(effort_scale, dtype=float)
+    est = observe(settings, log.t, log.q, effort=effort, tau_t=log.tau_t, tau=log.tau,
                   progress=_stage(progress, 0.4, 0.5))
     copies, _ = write_estimates(out, settings.joints, log, est.samples, est.p1, est.p2,
                                 compression=compression, copy=copy, progress=_stage(progress, 0.5, 1.0))

@@ -3,10 +3,10 @@
 Each joint ``i`` is a chain of integrators driven by white noise on its top derivative,
 with the model's acceleration ``U_i`` (the F̂ = U of (27)/(43), from the torque command
 and the nominal model, :func:`ftc_control.core.observers.model_based.commanded_acceleration`) as a
-known input, held over each step::
+known input, held over each step, weighted by ``input_gain`` γ per joint (default 1)::
 
-    constant acceleration (order 2):  x = (q, v, a):     q' = v, v' = U + a, a' = w
-    constant jerk         (order 3):  x = (q, v, a, j):  q' = v, v' = U + a, a' = j, j' = w
+    constant acceleration (order 2):  x = (q, v, a):     q' = v, v' = γU + a, a' = w
+    constant jerk         (order 3):  x = (q, v, a, j):  q' = v, v' = γU + a, a' = j, j' = w
 
 ``a`` is the acceleration the model does not explain (all of it when there is no input),
 ``w`` white noise of power spectral density ``process_noise`` [rad²/s⁵ at order 2,
@@ -108,6 +108,10 @@ class KalmanConfig:
         noise (see the module docstring); 0 turns that off. >= 0.
     n : int, optional
         Number of joints (a scalar noise is repeated).
+    input_gain : array_like, shape (n,), optional
+        γ per joint in [0, 1]: the filter's input is γ U (``v' = γ U + a``); default 1.
+        ``ftc tune-observer`` fits it: the share of U that explains the log's smoothed
+        acceleration (a model whose acceleration is mostly error gets a small γ).
     """
 
     process_noise: Any
@@ -115,6 +119,7 @@ class KalmanConfig:
     model: str = "constant_acceleration"
     maneuver_gate: float = 5.0
     n: int | None = None
+    input_gain: Any = None
     arrays: dict[str, np.ndarray] = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
@@ -140,7 +145,18 @@ class KalmanConfig:
                                                             f"(standard deviations), got {g!r}")
         object.__setattr__(self, "maneuver_gate", float(g))
         object.__setattr__(self, "n", int(s.size))
-        object.__setattr__(self, "arrays", {"s": s, "r": r})
+        if self.input_gain is None:
+            gam = np.ones(s.size)
+        else:
+            gam = np.array(self.input_gain, dtype=np.float64, ndmin=1)
+            if gam.size == 1 and s.size > 1:
+                gam = np.full(s.size, gam[0])
+            if gam.shape != (s.size,) or not np.all(np.isfinite(gam)) or np.any(gam < 0) \
+                    or np.any(gam > 1):
+                raise FtcParameterError("kalman.input_gain", f"expected {s.size} values in "
+                                                             f"[0, 1], got {self.input_gain!r}")
+        gam.setflags(write=False)
+        object.__setattr__(self, "arrays", {"s": s, "r": r, "g": gam})
 
     @property
     def order(self) -> int:
@@ -395,11 +411,12 @@ def step(config: KalmanConfig, state: KalmanState, dt: float, q: Any,
     if qv.shape != (n,) or not np.all(np.isfinite(qv)):
         raise FtcInputError(f"q: expected {n} finite positions, got {qv.tolist()!r}")
     uv = _input(state.u if u is None else u, n, 1)
+    ug = uv * config.arrays["g"]
     out1 = np.empty((1, n))
     out2 = np.empty((1, n))
     stats = np.zeros((n, 4))
     _kernel(config.scalars(), config.arrays["s"], config.arrays["r"], x, cov,
-            np.array([h]), qv.reshape(1, n), np.zeros(1, dtype=np.bool_), uv, out1, out2,
+            np.array([h]), qv.reshape(1, n), np.zeros(1, dtype=np.bool_), ug, out1, out2,
             stats)
     new = KalmanState(state.t + h, x, cov, qv.copy(), uv[0].copy(),
                       _gated(state, n) + stats[:, 2].astype(np.int64))
@@ -498,7 +515,7 @@ def run_chunk(config: KalmanConfig, t: Any, q: Any, *, reset: Any = None, u: Any
     out2 = np.empty((tv.size, n))
     stats = np.zeros((n, 4))
     _kernel(config.scalars(), config.arrays["s"], config.arrays["r"], x, cov, dt, qv, rs,
-            uv, out1, out2, stats)
+            uv * config.arrays["g"], out1, out2, stats)
     prev: KalmanState | None = None if start is None else start[1]
     if tv.size:
         last_t, last_q = float(tv[-1]), qv[-1].copy()
@@ -546,7 +563,7 @@ def log_likelihood(config: KalmanConfig, t: Any, q: Any, *, reset: Any = None,
     out = np.empty((tv.size, n))
     stats = np.zeros((n, 4))
     _kernel(config.scalars(), config.arrays["s"], config.arrays["r"], x, cov, dt, qv, rs,
-            uv, out, out, stats)
+            uv * config.arrays["g"], out, out, stats)
     cnt = stats[:, 1]
     mse = np.where(cnt > 0, stats[:, 3] / np.maximum(cnt, 1.0), np.nan)
     return stats[:, 0], cnt, mse

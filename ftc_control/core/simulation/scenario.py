@@ -267,6 +267,11 @@ OBSERVER = SHARED + _model_rows("nominal_model", PAPER_ESTIMATED,
               "and the nominal model (the two-link arm of (49), or a URDF: urdf_path, "
               "robot_description) as the filter's input; false: no input, any robot",
               read_only=True),
+    ParamSpec("kalman.input_gain", "double_array", [1.0, 1.0],
+              "kalman with kalman.model_input: γ per joint, the filter's input is γ U (v' = γ U "
+              "+ a); 1 trusts the model's acceleration fully; ftc tune-observer fits it (the "
+              "share of U that explains the log's smoothed acceleration)", low=0.0, high=1.0,
+              length=_J, read_only=True),
     ParamSpec("stats_period", "double", 10.0,
               "log what the time base skipped, repaired and reset, per joint, every this "
               "many seconds (when something happened) and at shutdown; 0: at shutdown only",
@@ -577,7 +582,7 @@ def kalman_config(p: Mapping[str, Any]) -> Any:
 
     return KalmanConfig(p["kalman.process_noise"], p["kalman.measurement_noise"],
                         model=p["kalman.model"], maneuver_gate=float(p["kalman.maneuver_gate"]),
-                        n=len(p["joints"]))
+                        n=len(p["joints"]), input_gain=p["kalman.input_gain"])
 
 
 def reference_of(p: Mapping[str, Any]) -> SineReference:

@@ -45,7 +45,7 @@ from ftc_control.core.observers import kalman as K
 from ftc_control.errors import FtcInputError
 
 __all__ = ["GATES", "JointFit", "KalmanTuning", "tune_kalman", "smooth", "derivative_bound",
-           "constant_velocity_error", "round_up"]
+           "constant_velocity_error", "round_up", "residual_bound", "input_gain"]
 
 #: Manoeuvre gates tried (standard deviations; 0: none).
 GATES = (0.0, 5.0, 8.0)
@@ -138,8 +138,10 @@ def _start_point(t: np.ndarray, q: np.ndarray, reset: np.ndarray, order: int
 
 
 def _fit(tv: np.ndarray, qv: np.ndarray, rs: np.ndarray, model: str, gate: float,
-         progress: Callable[[float], None] | None) -> tuple[JointFit, ...]:
-    """Maximum-likelihood (s, r) per joint for one manoeuvre gate."""
+         progress: Callable[[float], None] | None, u: np.ndarray | None = None
+         ) -> tuple[JointFit, ...]:
+    """Maximum-likelihood (s, r) per joint for one manoeuvre gate (``u``: the model's
+    acceleration per sample, the filter's input, shape (N, n))."""
     from scipy.optimize import minimize
 
     order = K.MODELS[model]
@@ -149,6 +151,7 @@ def _fit(tv: np.ndarray, qv: np.ndarray, rs: np.ndarray, model: str, gate: float
     grid_r = np.arange(-4.0, 3.01, 1.0)
     for j in range(n):
         col = np.ascontiguousarray(qv[:, [j]])
+        uj = None if u is None else np.ascontiguousarray(u[:, [j]])
         s0, r0 = _start_point(tv, col[:, 0], rs, order)
 
         def nll(x: np.ndarray) -> float:
@@ -157,7 +160,7 @@ def _fit(tv: np.ndarray, qv: np.ndarray, rs: np.ndarray, model: str, gate: float
                 return 1e300
             cfg = K.KalmanConfig([10.0 ** ls], [10.0 ** lr], model=model,
                                  maneuver_gate=gate)
-            val, _, _ = K.log_likelihood(cfg, tv, col, reset=rs)
+            val, _, _ = K.log_likelihood(cfg, tv, col, reset=rs, u=uj)
             v = float(val[0])
             return v if math.isfinite(v) else 1e300
 
@@ -175,7 +178,7 @@ def _fit(tv: np.ndarray, qv: np.ndarray, rs: np.ndarray, model: str, gate: float
         at_bound = (ls <= s0 + grid_s[0] + 0.5 or ls >= s0 + grid_s[-1] - 0.5
                     or lr <= r0 + grid_r[0] + 0.5 or lr >= r0 + grid_r[-1] - 0.5)
         cfg = K.KalmanConfig([10.0 ** ls], [10.0 ** lr], model=model, maneuver_gate=gate)
-        val, cnt, mse = K.log_likelihood(cfg, tv, col, reset=rs)
+        val, cnt, mse = K.log_likelihood(cfg, tv, col, reset=rs, u=uj)
         fits.append(JointFit(10.0 ** ls, 10.0 ** lr, float(val[0]), int(cnt[0]),
                              float(math.sqrt(mse[0])), bool(at_bound)))
         if progress is not None:
@@ -197,7 +200,8 @@ def _stage(progress: Callable[[float], None] | None, lo: float, hi: float
 
 def tune_kalman(t: Any, q: Any, *, reset: Any = None, model: str = "constant_acceleration",
                 maneuver_gate: float | None = None, max_samples: int = 50_000,
-                progress: Callable[[float], None] | None = None) -> KalmanTuning:
+                progress: Callable[[float], None] | None = None, u: Any = None
+                ) -> KalmanTuning:
     """Noise of the per-joint Kalman filter from positions: likelihood, then held-out check.
 
     Parameters
@@ -221,6 +225,10 @@ def tune_kalman(t: Any, q: Any, *, reset: Any = None, model: str = "constant_acc
         changes little past that, and each evaluation runs the filter over them.
     progress : callable, optional
         Called with the fraction done.
+    u : array_like, shape (N, n), optional
+        The model's acceleration F̂ = U at each sample, the filter's known input
+        (``kalman.model_input``): the noise is then that of what the model does not
+        explain.
 
     Returns
     -------
@@ -239,8 +247,15 @@ def tune_kalman(t: Any, q: Any, *, reset: Any = None, model: str = "constant_acc
     if model not in K.MODELS:
         raise FtcInputError(f"model: expected one of {', '.join(K.MODELS)}, got {model!r}")
     rs = _runs(tv, np.zeros(tv.size, bool) if reset is None else np.asarray(reset, bool))
+    uv = None
+    if u is not None:
+        uv = np.ascontiguousarray(np.asarray(u, dtype=np.float64))
+        if uv.shape != qv.shape or not np.isfinite(uv).all():
+            raise FtcInputError(f"u: expected finite accelerations of shape {qv.shape}, got "
+                                f"{uv.shape}")
     if tv.size > max_samples:
         tv, qv, rs = tv[:max_samples], qv[:max_samples], rs[:max_samples]
+        uv = None if uv is None else uv[:max_samples]
     order = K.MODELS[model]
     need = 20 * (order + 2)
     if tv.size < need or not np.isfinite(qv).all() or not np.isfinite(tv).all():
@@ -255,16 +270,74 @@ def tune_kalman(t: Any, q: Any, *, reset: Any = None, model: str = "constant_acc
         r2[0] = True
         for i, g in enumerate(gates):
             fits = _fit(tv[:half], qv[:half], rs[:half], model, g,
-                        _stage(progress, 0.6 * i / len(gates), 0.6 * (i + 1) / len(gates)))
+                        _stage(progress, 0.6 * i / len(gates), 0.6 * (i + 1) / len(gates)),
+                        None if uv is None else uv[:half])
             _, _, mse = K.log_likelihood(_config(fits, model, g), tv[half:], qv[half:],
-                                         reset=r2)
+                                         reset=r2, u=None if uv is None else uv[half:])
             held_out[g] = np.sqrt(mse)
             scores[g] = float(np.sum(np.log(np.maximum(mse, 1e-300))))
         gate = min(gates, key=lambda g: scores[g])
     else:
         gate = gates[0]
-    fits = _fit(tv, qv, rs, model, gate, _stage(progress, 0.6 if scores else 0.0, 1.0))
+    fits = _fit(tv, qv, rs, model, gate, _stage(progress, 0.6 if scores else 0.0, 1.0), uv)
     return KalmanTuning(_config(fits, model, gate), fits, gate, held_out)
+
+
+def input_gain(acc: Any, u: Any, *, reset: Any = None, skip: int = 8) -> np.ndarray:
+    """γ per joint in [0, 1]: the least-squares weight of the model's acceleration U in the
+    log's smoothed acceleration q̈ (``min Σ (q̈ - γ U)²``), clipped to [0, 1].
+
+    A Kalman filter with the input γ U (``kalman.input_gain``) predicts with the part of U
+    that the log confirms: a model that explains the motion gets γ near 1; one whose
+    acceleration is mostly error (friction steps, a torque measured through currents)
+    gets a small γ, and the filter is then close to the one without input.
+    """
+    a = np.asarray(acc, dtype=np.float64)
+    uv = np.asarray(u, dtype=np.float64)
+    mask = np.ones(a.shape[0], dtype=bool)
+    rs = _runs(np.zeros(a.shape[0]), np.zeros(a.shape[0], bool) if reset is None
+               else np.asarray(reset, bool))
+    for s0 in np.flatnonzero(rs):
+        mask[s0:s0 + skip] = False
+    num = np.sum(a[mask] * uv[mask], axis=0)
+    den = np.sum(uv[mask] ** 2, axis=0)
+    return np.clip(np.where(den > 0, num / np.where(den > 0, den, 1.0), 0.0), 0.0, 1.0)
+
+
+def residual_bound(acc: Any, u: Any, *, reset: Any = None, margin: float = 3.0,
+                   skip: int = 8) -> tuple[np.ndarray, np.ndarray]:
+    """Bound on the acceleration the model does not explain, per joint: for (27)/(43) with
+    F̂ = U, whose velocity error is driven by q̈ - U rather than by q̈ (Levant's bound of the
+    model-free observer, with the model's part taken out).
+
+    Parameters
+    ----------
+    acc : array_like, shape (N, n)
+        The smoothed acceleration of the log (:func:`smooth`, constant acceleration).
+    u : array_like, shape (N, n)
+        The model's acceleration at the samples.
+    reset : array_like of bool, shape (N,), optional
+    margin : float
+        Factor on the largest |q̈ - U| (docs/observer_tuning.md: 2-4).
+    skip : int
+        Samples after each start left out (the smoother's diffuse start).
+
+    Returns
+    -------
+    bound : numpy.ndarray, shape (n,)
+        ``margin`` x the largest |q̈ - U| per joint, rounded up to two digits.
+    peak : numpy.ndarray, shape (n,)
+    """
+    a = np.asarray(acc, dtype=np.float64)
+    uv = np.asarray(u, dtype=np.float64)
+    d = np.abs(a - uv)
+    mask = np.ones(d.shape[0], dtype=bool)
+    rs = _runs(np.zeros(d.shape[0]), np.zeros(d.shape[0], bool) if reset is None
+               else np.asarray(reset, bool))
+    for s0 in np.flatnonzero(rs):
+        mask[s0:s0 + skip] = False
+    peak = d[mask].max(axis=0) if mask.any() else d.max(axis=0)
+    return np.array([round_up(float(margin * p)) for p in peak]), peak
 
 
 @numba.njit(cache=True)
