@@ -104,7 +104,8 @@ class ModelBasedTuning:
     u : numpy.ndarray, shape (M, n)
         U at the accepted samples (first ``max_samples``).
     input_gain : numpy.ndarray, shape (n,)
-        γ of the Kalman filter's input γ U (:func:`~ftc_control.core.tuning.observer.input_gain`).
+        γ of the Kalman filter's input γ U, per joint by likelihood
+        (:func:`~ftc_control.core.tuning.observer.tune_input_gain`).
     """
 
     kalman: TU.KalmanTuning
@@ -249,22 +250,8 @@ def tune_file(source: str | Path, settings: ObserverSettings, *, fmt: str = "aut
         states = TU.smooth(ca, tk[:lim], qk[:lim], reset=rk[:lim])
         u, src_t, missing = _model_input(settings, log, plan, keep, states, torque_source,
                                          effort_scale)
-        gamma = TU.input_gain(states[:, 2, :], u, reset=rk[:lim])
-        kin = TU.tune_kalman(tk[:lim], qk[:lim], reset=rk[:lim], model=model,
-                             maneuver_gate=fit.maneuver_gate, max_samples=max_samples,
-                             u=u * gamma, progress=_stage(progress, 0.9, 1.0))
-        # per joint, the input stays only where it makes the log more likely than the filter
-        # without it (same noise parameters tuned either way): a model whose acceleration is
-        # no better than the motion's own extrapolation gets γ = 0 there, and that joint's
-        # filter is the model-free one
-        better = np.array([fi.nll < ff.nll for fi, ff in zip(kin.joints, fit.joints)])
-        if not better.all():
-            joints = tuple(fi if b else ff for fi, ff, b in zip(kin.joints, fit.joints, better))
-            cfg = K.KalmanConfig([f.process_noise for f in joints],
-                                 [f.measurement_noise for f in joints], model=model,
-                                 maneuver_gate=kin.maneuver_gate)
-            kin = TU.KalmanTuning(cfg, joints, kin.maneuver_gate, kin.held_out)
-        gamma = np.where(better, gamma, 0.0)
+        kin, gamma, _ = TU.tune_input_gain(tk[:lim], qk[:lim], u, fit, reset=rk[:lim],
+                                           progress=_stage(progress, 0.9, 1.0))
         ub, upeak = TU.residual_bound(states[:, 2, :], u, reset=rk[:lim], margin=float(margin))
         apeak = np.abs(states[:, 2, :]).max(axis=0)
         mb = ModelBasedTuning(kin, ub, upeak, apeak, src_t, missing, u, gamma)
@@ -408,7 +395,7 @@ def _header(outcome: TuneOutcome, observer_type: str, model_input: bool = False)
                   + " against |qdd| " + ", ".join(f"{x:.3g}" for x in mb.accel_peak)
                   + f" rad/s^2; (27)/(43) bound {outcome.margin:g} x |qdd - U|: "
                   + ", ".join(f"{x:g}" for x in mb.bound) + "; the Kalman filter's input gain "
-                  "(the share of U that explains the smoothed acceleration): "
+                  "(by likelihood among 0, 0.25, 0.5, 1): "
                   + ", ".join(f"{x:.3g}" for x in mb.input_gain)]
     lines += tally_lines(outcome, tally)
     wrapped = [w for line in lines

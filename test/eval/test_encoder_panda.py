@@ -3,9 +3,10 @@ sampling instants jittered by up to ±0.1 ms (the stamps carry the true instants
 
 The plant is config/panda_oftc1.yaml's (URDF, gravity, 1.5 kg payload, friction), without the
 external disturbance, in Theorem 3.1's loop (controller (17) on the measured velocity), so that
-the estimate does not feed back. The observer is config/panda_observer.yaml's (27) with torques
-from the effort field, as on a live robot: at sample k the effort is the torque applied up to
-that instant. Its model is the plant's own (an identified model: payload and friction known;
+the estimate does not feed back. The observer is (27) with l1 = 10, l2 = 100 (what
+config/panda_observer.yaml ran before issue 19) on that file's URDF, with torques from the
+effort field, as on a live robot: at sample k the effort is the torque applied up to that
+instant. Its model is the plant's own (an identified model: payload and friction known;
 the Coulomb term smoothed over 0.01 rad/s, see nominal_model.coulomb_velocity).
 
 Target: after 1 s, the model-based observer's RMS velocity error at most 0.3x that of the
@@ -40,9 +41,11 @@ def run():  # noqa: ANN201
 
 
 def _observer(changes: dict) -> tuple[VelocityObserver, object]:
-    """panda_observer.yaml's observer, with ``changes`` to its parameters."""
+    """(27) on panda_observer.yaml's model, l1 = 10, l2 = 100, with ``changes``."""
     doc = read_params_file(config_dir() / "panda_observer.yaml")
-    values = node_section(doc, "velocity_observer", "panda_observer.yaml") | changes
+    values = node_section(doc, "velocity_observer", "panda_observer.yaml") | {
+        "observer_type": "finite_time", "l1": [10.0] * 7, "l2": [100.0] * 7, "beta1": 0.7,
+        "beta2": 0.4, "substeps": 10} | changes
     p = validate_node("velocity_observer", values, [config_dir()])
     objs = build_node_objects("velocity_observer", p)
     return VelocityObserver(objs["observer"]), objs["nominal"]

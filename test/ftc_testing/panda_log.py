@@ -107,3 +107,54 @@ def panda_log(duration: float = 30.0, rate: float = 1000.0, *, seed: int = 0,
     qm = np.round((q + rng.normal(0.0, q_noise, q.shape)) / quantum) * quantum
     taum = tau + rng.normal(0.0, tau_noise, tau.shape)
     return PandaLog(t, qm, taum, q, v, a, tau, tau_noise, quantum)
+
+
+def varied_model(seed: int, *, inertia: float = 0.2, friction: float = 1.0,
+                 offset: float = 0.5):  # noqa: ANN201
+    """A Panda that differs from the URDF by drawn amounts: masses ±inertia/2 and inertias
+    ±inertia per link (uniform), a 0.3-0.8 kg tool, link-side friction up to ``friction`` x
+    (0.1 N·m·s/rad viscous, 0.3 N·m Coulomb), torque-sensor offsets up to ±``offset`` N·m."""
+    rng = np.random.default_rng(seed)
+    tool = Inertial(float(rng.uniform(0.3, 0.8)), (0.0, 0.0, float(rng.uniform(0.02, 0.1))),
+                    (0.002, 0.0, 0.0, 0.002, 0.0, 0.001))
+    return build_urdf_model(urdf_text(), f"panda (varied {seed})", JOINTS, ModelChanges(
+        links=LINKS, mass_scale=tuple(1 + rng.uniform(-inertia / 2, inertia / 2, 7)),
+        inertia_scale=tuple(1 + rng.uniform(-inertia, inertia, 7)),
+        payload_link="panda_hand", payload=tool,
+        viscous_friction=tuple(friction * rng.uniform(0.0, 0.1, 7)),
+        coulomb_friction=tuple(friction * rng.uniform(0.0, 0.3, 7)),
+        torque_offset=tuple(rng.uniform(-offset, offset, 7))))
+
+
+@dataclass(frozen=True)
+class HostPandaLog:
+    """A 1 kHz Panda stream as a host logs it (R rows): host stamps, repeated rows, lost
+    ticks; measured positions and link-side torques, and the true velocity of each row."""
+
+    stamp: np.ndarray
+    q: np.ndarray
+    tau: np.ndarray
+    v_true: np.ndarray
+    tick: np.ndarray
+
+
+def host_panda_log(seed: int, duration: float = 20.0, *, model=None,  # noqa: ANN001
+                   counts_per_rev: int = 2 ** 19, q_noise: float = 5e-6,
+                   tau_noise: float = 0.05, scale: float = 1.0) -> HostPandaLog:
+    """The robot ``model`` (default :func:`varied_model` of ``seed``) on a Fourier excitation
+    (:func:`excitation`, times ``scale``), sampled on a 1 kHz tick, stamped by a host
+    (test/ftc_testing/host_stamps.py: delays 0.05-3 ms, 5 % of ticks lost, 5 % of rows
+    written twice); positions through an encoder of ``counts_per_rev`` with noise
+    ``q_noise`` rad, torques with noise ``tau_noise`` N·m."""
+    from ftc_testing.host_stamps import host_log
+
+    truth = varied_model(seed) if model is None else model
+    t = np.arange(int(duration * 1000)) / 1000.0
+    q, v, a = excitation(t, seed, scale)
+    tau = np.array([truth.inverse(q[k], v[k], a[k]) for k in range(t.size)])
+    rng = np.random.default_rng(seed + 100)
+    quantum = 2 * np.pi / counts_per_rev
+    qm = np.round((q + rng.normal(0.0, q_noise, q.shape)) / quantum) * quantum
+    taum = tau + rng.normal(0.0, tau_noise, tau.shape)
+    rows = host_log(t, rng)
+    return HostPandaLog(rows.stamp, qm[rows.tick], taum[rows.tick], v[rows.tick], rows.tick)

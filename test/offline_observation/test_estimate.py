@@ -269,9 +269,10 @@ def test_an_estimator_plugs_in_and_sees_the_accepted_samples_with_efforts():
 
 
 def test_efforts_drive_the_model_based_observer_on_a_urdf_robot(tmp_path):
-    """torque_source effort on the Panda (panda_observer.yaml, its URDF from the installed
-    package): the estimates over a recorded bag equal the core observer (27) stepped with U from
-    each sample's effort; a sample without efforts holds the last one, as the node does."""
+    """torque_source effort on the Panda (panda_observer.yaml's URDF from the installed
+    package, with observer (27)): the estimates over a recorded bag equal the core observer (27)
+    stepped with U from each sample's effort; a sample without efforts holds the last one, as
+    the node does."""
     pytest.importorskip("pinocchio")
     from ftc_control.cli.main import main as ftc
     from ftc_control.core.observers.model_based import VelocityObserver, commanded_acceleration
@@ -282,7 +283,11 @@ def test_efforts_drive_the_model_based_observer_on_a_urdf_robot(tmp_path):
     assert ftc(["sim", "--params", str(config_dir() / "panda_oftc1.yaml"), "--duration", "0.3",
                 "--output", str(tmp_path / "sim"), "--no-sensitivity", "--quiet",
                 "--set", "plant_simulator:publish_effort=true"]) == 0
-    settings = load_observer_settings(config_dir() / "panda_observer.yaml")
+    from ftc_control.core.simulation.scenario import node_section, read_params_file
+    from ftc_control.offline_observation.estimate import settings_from_values
+    doc = read_params_file(config_dir() / "panda_observer.yaml")
+    settings = settings_from_values(node_section(doc, "velocity_observer", "panda") | {
+        "observer_type": "finite_time", "l1": [10.0] * 7, "l2": [100.0] * 7}, (config_dir(),))
     assert settings.params["torque_source"] == "effort"
     log = read_bag(tmp_path / "sim" / "bag", "/joint_states", settings.joints)
     assert log.effort is not None and np.isfinite(log.effort).all()

@@ -110,8 +110,8 @@ class KalmanConfig:
         Number of joints (a scalar noise is repeated).
     input_gain : array_like, shape (n,), optional
         γ per joint in [0, 1]: the filter's input is γ U (``v' = γ U + a``); default 1.
-        ``ftc tune-observer`` fits it: the share of U that explains the log's smoothed
-        acceleration (a model whose acceleration is mostly error gets a small γ).
+        ``ftc tune-observer`` picks it per joint by the likelihood of the log (a model whose
+        acceleration is mostly error gets γ = 0: the filter without input).
     """
 
     process_noise: Any

@@ -269,8 +269,8 @@ OBSERVER = SHARED + _model_rows("nominal_model", PAPER_ESTIMATED,
               read_only=True),
     ParamSpec("kalman.input_gain", "double_array", [1.0, 1.0],
               "kalman with kalman.model_input: γ per joint, the filter's input is γ U (v' = γ U "
-              "+ a); 1 trusts the model's acceleration fully; ftc tune-observer fits it (the "
-              "share of U that explains the log's smoothed acceleration)", low=0.0, high=1.0,
+              "+ a); 1 trusts the model's acceleration fully, 0 ignores it; ftc tune-observer "
+              "picks it per joint by the log's likelihood", low=0.0, high=1.0,
               length=_J, read_only=True),
     ParamSpec("stats_period", "double", 10.0,
               "log what the time base skipped, repaired and reset, per joint, every this "

@@ -45,7 +45,8 @@ from ftc_control.core.observers import kalman as K
 from ftc_control.errors import FtcInputError
 
 __all__ = ["GATES", "JointFit", "KalmanTuning", "tune_kalman", "smooth", "derivative_bound",
-           "constant_velocity_error", "round_up", "residual_bound", "input_gain"]
+           "constant_velocity_error", "round_up", "residual_bound", "input_gain",
+           "INPUT_GAINS", "tune_input_gain"]
 
 #: Manoeuvre gates tried (standard deviations; 0: none).
 GATES = (0.0, 5.0, 8.0)
@@ -138,8 +139,8 @@ def _start_point(t: np.ndarray, q: np.ndarray, reset: np.ndarray, order: int
 
 
 def _fit(tv: np.ndarray, qv: np.ndarray, rs: np.ndarray, model: str, gate: float,
-         progress: Callable[[float], None] | None, u: np.ndarray | None = None
-         ) -> tuple[JointFit, ...]:
+         progress: Callable[[float], None] | None, u: np.ndarray | None = None,
+         start: tuple[JointFit, ...] | None = None) -> tuple[JointFit, ...]:
     """Maximum-likelihood (s, r) per joint for one manoeuvre gate (``u``: the model's
     acceleration per sample, the filter's input, shape (N, n))."""
     from scipy.optimize import minimize
@@ -153,6 +154,9 @@ def _fit(tv: np.ndarray, qv: np.ndarray, rs: np.ndarray, model: str, gate: float
         col = np.ascontiguousarray(qv[:, [j]])
         uj = None if u is None else np.ascontiguousarray(u[:, [j]])
         s0, r0 = _start_point(tv, col[:, 0], rs, order)
+        if start is not None:    # a nearby optimum known: search around it
+            s0 = math.log10(start[j].process_noise)
+            r0 = math.log10(start[j].measurement_noise)
 
         def nll(x: np.ndarray) -> float:
             ls, lr = float(x[0]), float(x[1])
@@ -165,8 +169,8 @@ def _fit(tv: np.ndarray, qv: np.ndarray, rs: np.ndarray, model: str, gate: float
             return v if math.isfinite(v) else 1e300
 
         best = (math.inf, s0, r0)
-        for ds in grid_s:
-            for dr in grid_r:
+        for ds in (grid_s if start is None else np.array([-2.0, 0.0, 2.0])):
+            for dr in (grid_r if start is None else np.array([-1.0, 0.0, 1.0])):
                 x = np.array([s0 + ds, r0 + dr])
                 v = nll(x)
                 if v < best[0]:
@@ -281,6 +285,60 @@ def tune_kalman(t: Any, q: Any, *, reset: Any = None, model: str = "constant_acc
         gate = gates[0]
     fits = _fit(tv, qv, rs, model, gate, _stage(progress, 0.6 if scores else 0.0, 1.0), uv)
     return KalmanTuning(_config(fits, model, gate), fits, gate, held_out)
+
+
+#: Input gains γ tried for the Kalman filter with the model's acceleration as input.
+INPUT_GAINS = (0.0, 0.25, 0.5, 1.0)
+
+
+def tune_input_gain(t: Any, q: Any, u: Any, free: KalmanTuning, *, reset: Any = None,
+                    gains: tuple[float, ...] = INPUT_GAINS,
+                    progress: Callable[[float], None] | None = None
+                    ) -> tuple[KalmanTuning, np.ndarray, dict[float, np.ndarray]]:
+    """The Kalman filter with the input γ U: γ per joint among ``gains`` by maximum
+    likelihood, the noise tuned again for each (starting from the filter without input).
+
+    The likelihood of the position innovations judges what U is worth: a model whose
+    acceleration helps predict the next position raises it, one whose acceleration is
+    mostly error (sensor offsets, noise amplified by a light link's inverse inertia) lowers
+    it. γ = 0 is the filter without input (``free``, tuned on the same samples and gate).
+
+    Parameters
+    ----------
+    t, q, reset
+        The samples ``free`` was tuned on.
+    u : array_like, shape (N, n)
+        The model's acceleration at the samples.
+    free : KalmanTuning
+        The filter without input.
+
+    Returns
+    -------
+    tuning : KalmanTuning
+        The chosen noise per joint (γ applied outside: ``kalman.input_gain``).
+    gamma : numpy.ndarray, shape (n,)
+    nll : dict
+        γ -> negative log-likelihood per joint.
+    """
+    tv = np.asarray(t, dtype=np.float64)
+    qv = np.ascontiguousarray(np.asarray(q, dtype=np.float64))
+    uv = np.ascontiguousarray(np.asarray(u, dtype=np.float64))
+    rs = _runs(tv, np.zeros(tv.size, bool) if reset is None else np.asarray(reset, bool))
+    model = free.config.model
+    gate = free.maneuver_gate
+    table: dict[float, tuple[JointFit, ...]] = {0.0: free.joints}
+    rest = [g for g in gains if g > 0]
+    for i, g in enumerate(rest):
+        table[g] = _fit(tv, qv, rs, model, gate, _stage(progress, i / len(rest),
+                                                        (i + 1) / len(rest)), uv * g,
+                        start=free.joints)
+    n = qv.shape[1]
+    pick = [min(table, key=lambda g: table[g][j].nll) for j in range(n)]
+    joints = tuple(table[pick[j]][j] for j in range(n))
+    cfg = K.KalmanConfig([f.process_noise for f in joints], [f.measurement_noise for f in joints],
+                         model=model, maneuver_gate=gate)
+    nll = {g: np.array([f.nll for f in fits]) for g, fits in table.items()}
+    return KalmanTuning(cfg, joints, gate, free.held_out), np.array(pick), nll
 
 
 def input_gain(acc: Any, u: Any, *, reset: Any = None, skip: int = 8) -> np.ndarray:
