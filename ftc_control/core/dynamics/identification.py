@@ -58,7 +58,8 @@ __all__ = ["INERTIAL_NAMES", "JOINT_TERMS", "FilterSpec", "Motion", "BaseParamet
            "Excitation", "Parameters", "FitResult", "prepare_motion", "regressor",
            "joint_columns", "full_regressor", "base_parameters", "excitation", "fit",
            "predict", "rms_by_joint", "urdf_parameters", "inertials_of", "consistency",
-           "pseudo_inertia", "log_cholesky", "from_log_cholesky", "parameter_names"]
+           "pseudo_inertia", "log_cholesky", "from_log_cholesky", "parameter_names",
+           "auto_cutoff", "moving_rows", "pooled_rms", "body_links", "merged_links"]
 
 #: The 10 inertial parameters of a body, in Pinocchio's order (about the joint origin).
 INERTIAL_NAMES = ("m", "mx", "my", "mz", "ixx", "ixy", "iyy", "ixz", "iyz", "izz")
@@ -743,7 +744,7 @@ class FitResult:
 def _prior_scales(pi0: np.ndarray) -> np.ndarray:
     """Per-parameter scale of a body's prior: its mass, mass x length, mass x length²."""
     m = max(float(pi0[0]), 1e-3)
-    c = np.linalg.norm(pi0[1:4]) / m
+    c = float(np.linalg.norm(pi0[1:4])) / m
     ell = max(c, 0.05)
     return np.array([m, m * ell, m * ell, m * ell] + [m * ell * ell] * 6)
 
@@ -829,14 +830,14 @@ def fit(W: np.ndarray, tau: np.ndarray, prior: Parameters, base: BaseParameters,
         if sw > 0 else z - R[:, ~free] @ x0[~free]
     xl = x0.copy()
     xl[free] = np.linalg.lstsq(A, rhs, rcond=None)[0]
-    th0 = []
+    starts = []
     for b in range(nb):
         J = pseudo_inertia(xl[10 * b:10 * b + 10])
         ev, vec = np.linalg.eigh(J)
         top = max(float(ev[-1]), 1e-9)
         ev = np.maximum(ev, 1e-4 * top)
-        th0.append(log_cholesky(_pi_of_J((vec * ev) @ vec.T)))
-    th0 = np.concatenate(th0)
+        starts.append(log_cholesky(_pi_of_J((vec * ev) @ vec.T)))
+    th0 = np.concatenate(starts)
     phi = xl[k:][free_joint]
     # armature and friction >= 0 as softplus(u) (smooth, onto (0, inf)): an unconstrained
     # problem for MINPACK's Levenberg-Marquardt, which needs no SVD per step
@@ -920,19 +921,3 @@ def rms_by_joint(err: np.ndarray) -> np.ndarray:
 def pooled_rms(err: np.ndarray) -> float:
     """RMS over samples and joints."""
     return float(np.sqrt(np.mean(np.asarray(err) ** 2)))
-
-
-def check_joints(log_joints: Sequence[str], model_joints: Sequence[str], source: str) -> None:
-    """Refuse a log whose joints are not the model's (names, matched by name).
-
-    Raises
-    ------
-    FtcInputError
-        Naming the joints the log lacks and those the model lacks.
-    """
-    missing = [j for j in model_joints if j not in log_joints]
-    extra = [j for j in log_joints if j not in model_joints]
-    if missing:
-        raise FtcInputError(f"{source}: the URDF's joints {missing} are not in the log "
-                            f"(the log has {list(log_joints)}; joints the URDF does not have: "
-                            f"{extra or 'none'})")

@@ -45,8 +45,8 @@ from ftc_control.core.observers import kalman as K
 from ftc_control.errors import FtcInputError
 
 __all__ = ["GATES", "JointFit", "KalmanTuning", "tune_kalman", "smooth", "derivative_bound",
-           "constant_velocity_error", "round_up", "residual_bound", "input_gain",
-           "INPUT_GAINS", "tune_input_gain"]
+           "constant_velocity_error", "round_up", "residual_bound", "INPUT_GAINS",
+           "tune_input_gain"]
 
 #: Manoeuvre gates tried (standard deviations; 0: none).
 GATES = (0.0, 5.0, 8.0)
@@ -339,27 +339,6 @@ def tune_input_gain(t: Any, q: Any, u: Any, free: KalmanTuning, *, reset: Any = 
                          model=model, maneuver_gate=gate)
     nll = {g: np.array([f.nll for f in fits]) for g, fits in table.items()}
     return KalmanTuning(cfg, joints, gate, free.held_out), np.array(pick), nll
-
-
-def input_gain(acc: Any, u: Any, *, reset: Any = None, skip: int = 8) -> np.ndarray:
-    """γ per joint in [0, 1]: the least-squares weight of the model's acceleration U in the
-    log's smoothed acceleration q̈ (``min Σ (q̈ - γ U)²``), clipped to [0, 1].
-
-    A Kalman filter with the input γ U (``kalman.input_gain``) predicts with the part of U
-    that the log confirms: a model that explains the motion gets γ near 1; one whose
-    acceleration is mostly error (friction steps, a torque measured through currents)
-    gets a small γ, and the filter is then close to the one without input.
-    """
-    a = np.asarray(acc, dtype=np.float64)
-    uv = np.asarray(u, dtype=np.float64)
-    mask = np.ones(a.shape[0], dtype=bool)
-    rs = _runs(np.zeros(a.shape[0]), np.zeros(a.shape[0], bool) if reset is None
-               else np.asarray(reset, bool))
-    for s0 in np.flatnonzero(rs):
-        mask[s0:s0 + skip] = False
-    num = np.sum(a[mask] * uv[mask], axis=0)
-    den = np.sum(uv[mask] ** 2, axis=0)
-    return np.clip(np.where(den > 0, num / np.where(den > 0, den, 1.0), 0.0), 0.0, 1.0)
 
 
 def residual_bound(acc: Any, u: Any, *, reset: Any = None, margin: float = 3.0,
