@@ -149,3 +149,69 @@ def test_observe_on_a_host_stamped_log_loses_and_invents_nothing(tmp_path, capsy
     v_true = np.column_stack([1.6 * np.cos(2.0 * ticks), -0.9 * np.sin(3.0 * ticks),
                               0.2 * np.cos(ticks)])[log.tick][news]
     assert math.sqrt(np.mean((d[200:] - v_true[200:]) ** 2)) < 0.02
+
+
+def _two_link_log(tmp_path: Path, exact: bool) -> Path:
+    """The paper's two-link arm on a brisk motion sampled at 100 Hz (the model's acceleration
+    matters to a one-step prediction there), its torque from the estimated model of Section 5
+    (the params file's nominal model: ``exact``) or from the actual one, with 1e-5 N·m of
+    noise; positions with 1e-7 rad of noise."""
+    from ftc_control.core.dynamics.model import TwoLinkArm
+
+    arm = TwoLinkArm.paper_estimated() if exact else TwoLinkArm.paper_actual()
+    t = np.arange(0, 8, 0.01)
+    w = np.array([5.0, 7.0])
+    q = np.column_stack([0.6 * np.sin(w[0] * t), 0.4 * np.cos(w[1] * t)])
+    v = np.column_stack([0.6 * w[0] * np.cos(w[0] * t), -0.4 * w[1] * np.sin(w[1] * t)])
+    a = np.column_stack([-0.6 * w[0] ** 2 * np.sin(w[0] * t), -0.4 * w[1] ** 2 * np.cos(w[1] * t)])
+    rng = np.random.default_rng(4)
+    tau = np.array([arm.inverse(q[k], v[k], a[k]) for k in range(t.size)])
+    tau += rng.normal(0, 1e-5, tau.shape)
+    qm = q + rng.normal(0, 1e-7, q.shape)
+    path = tmp_path / f"two_link_{exact}.csv"
+    np.savetxt(path, np.column_stack([t, qm, tau]), delimiter=",", fmt="%.10f")
+    return path
+
+
+def test_model_based_tuning_keeps_an_exact_model_and_bounds_what_it_leaves(tmp_path, capsys):
+    """With the torque of the params file's own model, the model's acceleration is the
+    motion's: the Kalman filter keeps the input (γ = 1) on both joints, and (43)'s bound on
+    |q̈ - U| is far below the model-free bound on |q̈|. The written files load with the
+    model (nominal model, torque_source effort)."""
+    params = tmp_path / "p.yaml"
+    params.write_text("velocity_observer:\n  ros__parameters:\n    observer_type: kalman\n"
+                      "    timing_mode: realtime\n    joints: [joint1, joint2]\n")
+    log = _two_link_log(tmp_path, exact=True)
+    cols = ["--position-cols", "1-2", "--effort-cols", "3-4", "--quiet", "--no-figure"]
+    out = tmp_path / "kf.yaml"
+    assert main(["tune-observer", str(log), "--params", str(params), "-o", str(out),
+                 "--model-input", *cols]) == 0
+    text = capsys.readouterr().out
+    assert "model-based (torques: effort" in text
+    p = yaml.safe_load(out.read_text())["velocity_observer"]["ros__parameters"]
+    assert p["kalman"]["model_input"] is True and p["torque_source"] == "effort"
+    assert p["kalman"]["input_gain"] == [1.0, 1.0]
+    s = load_observer_settings(out)
+    assert s.nominal is not None and list(s.kalman.arrays["g"]) == [1.0, 1.0]
+    out43 = tmp_path / "smo.yaml"
+    assert main(["tune-observer", str(log), "--params", str(params), "-o", str(out43),
+                 "--observer-type", "sliding_mode", *cols]) == 0
+    p43 = yaml.safe_load(out43.read_text())["velocity_observer"]["ros__parameters"]
+    s43 = load_observer_settings(out43)
+    assert s43.observer is not None and s43.observer.kind == "sliding_mode"
+    assert p43["discretization"] == "implicit" and p43["beta1"] == 0.5
+    la = np.array(p43["l3"]) / 1.1
+    assert np.all(la < 0.1 * p43["accel_bound"][0]), (la, p43["accel_bound"])
+    # the same log with the actual arm's torque: the model's acceleration is off, and the
+    # filter does not take it on a joint where it does not help
+    assert main(["tune-observer", str(_two_link_log(tmp_path, exact=False)), "--params",
+                 str(params), "-o", str(tmp_path / "kf2.yaml"), "--model-input", *cols]) == 0
+    capsys.readouterr()
+    off = yaml.safe_load((tmp_path / "kf2.yaml").read_text())["velocity_observer"][
+        "ros__parameters"]["kalman"]["input_gain"]
+    assert min(off) < 1.0, off
+    # a log without torques: the model-based tuning says what it needs
+    assert main(["tune-observer", str(log), "--params", str(params), "-o",
+                 str(tmp_path / "x.yaml"), "--model-input", "--position-cols", "1-2",
+                 "--quiet"]) == 2
+    assert "no torques" in capsys.readouterr().err
