@@ -175,3 +175,41 @@ def test_non_finite_rows_are_skipped_and_counted(shared_data, tmp_path, capsys) 
     text = capsys.readouterr().out
     assert "3 with a non-finite value" in text
     assert "3 with a non-finite value" in out.read_text()
+
+
+def _bag(path: Path, log, effort: bool) -> Path:  # noqa: ANN001
+    from ftc_control.bags.writer import OfflineBagWriter
+    from ftc_control.messages.joint_state import JointStateEncoder
+    from ftc_testing import panda_log as PL
+
+    enc = JointStateEncoder(list(PL.JOINTS) + ["panda_finger_joint1"])
+    with OfflineBagWriter(path) as bag:
+        bag.add_topic("/joint_states", "sensor_msgs/msg/JointState")
+        for k in range(log.t.size):
+            ns = int(round(log.t[k] * 1e9)) + 5_000_000_000
+            bag.write("/joint_states", ns, enc.encode(
+                ns, np.append(log.q[k], 0.02), np.zeros(0),
+                np.append(log.tau[k], 0.0) if effort else np.zeros(0)))
+    return path
+
+
+def test_a_bag_with_efforts_and_one_without(tmp_path, capsys) -> None:  # noqa: ANN001
+    """A Panda bag (JointState with effort, a finger joint beside the arm's, as a driver
+    records it): identified from the effort field; the same bag without efforts is refused."""
+    from ftc_testing import panda_log as PL
+
+    log = PL.panda_log(12.0)
+    out = tmp_path / "panda_identified.yaml"
+    assert main(["identify", str(_bag(tmp_path / "bag", log, True)), "--params",
+                 str(config_dir() / "panda_observer.yaml"), "-o", str(out), "--quiet",
+                 "--no-figure"]) == 0
+    text = capsys.readouterr().out
+    assert "12000 samples" in text and "pooled" in text
+    setup = IF.load_setup(out)
+    truth = ID.urdf_parameters(PL.true_model())
+    np.testing.assert_allclose(ID.urdf_parameters(setup.model).torque_offset,
+                               truth.torque_offset, atol=0.05)
+    err = _cli_error(["identify", str(_bag(tmp_path / "bag2", log, False)), "--params",
+                      str(config_dir() / "panda_observer.yaml"), "-o",
+                      str(tmp_path / "x.yaml"), "--quiet"], capsys)
+    assert "no joint torques" in err and "effort" in err

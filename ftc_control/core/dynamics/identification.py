@@ -548,7 +548,10 @@ def excitation(W: np.ndarray, base: BaseParameters) -> Excitation:
         weak = np.array([s_.size - 1])
     score = np.sum(vt[weak] ** 2, axis=0)
     worst = np.argsort(score)[::-1]
-    picked = [labels[i] for i in worst[:max(3, weak.size)] if score[i] > 0.1]
+    picked = [labels[i] for i in worst[:max(3, min(weak.size, 8))] if score[i] > 0.1]
+    more = int(np.sum(score > 0.1)) - len(picked)
+    if more > 0:
+        picked.append(f"and {more} more")
     rank = int(np.sum(s_ > s_[0] * 1e-10))
     return Excitation(cond, picked or [labels[int(worst[0])]], rank)
 
