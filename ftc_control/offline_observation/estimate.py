@@ -387,9 +387,11 @@ def kalman(settings: ObserverSettings, samples: Samples,
     if cfg is None:
         raise FtcParameterError("observer_type", f"'{settings.observer_type}' has no Kalman "
                                                  "filter configuration")
-    if settings.nominal is not None:
+    if settings.nominal is not None and np.any(cfg.arrays["g"] > 0):
         p1, p2 = model_based(settings, samples, progress)
         return p1, p2, {}
+    # no model input, or its gain 0 on every joint (ftc tune-observer found the model's
+    # acceleration no help): the compiled batches, the same numbers as stepping with γU = 0
     tk, qk, rk = samples.t, samples.q, samples.reset
     m, n = qk.shape
     p1 = np.empty((m, n))

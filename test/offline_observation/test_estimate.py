@@ -304,3 +304,30 @@ def test_efforts_drive_the_model_based_observer_on_a_urdf_robot(tmp_path):
         st = obs.with_input(st, commanded_acceleration(settings.nominal, log.q[k], st.p2, last))
     assert ftc(["observe", str(tmp_path / "sim" / "bag"), str(tmp_path / "out"),
                 "--params", str(config_dir() / "panda_observer.yaml")]) == 0
+
+
+def test_kalman_with_a_zero_input_gain_runs_the_batches_and_equals_stepping():
+    """kalman.model_input with input_gain 0 on every joint (what ftc tune-observer writes when
+    the model does not help): the batched filter, identical to stepping with γ U = 0."""
+    pytest.importorskip("pinocchio")
+    from ftc_control.core.simulation.scenario import config_dir, node_section, read_params_file
+    from ftc_control.offline_observation.estimate import model_based, observe, settings_from_values
+
+    doc = read_params_file(config_dir() / "panda_observer.yaml")
+    values = node_section(doc, "velocity_observer", "panda")
+    values["kalman.model_input"] = True
+    values["kalman.input_gain"] = [0.0] * 7
+    s = settings_from_values(values, (config_dir(),))
+    assert s.nominal is not None
+    rng = np.random.default_rng(0)
+    t = np.arange(500) * 1e-3
+    q = 0.1 * np.sin(np.outer(t, np.arange(1, 8))) + rng.normal(0, 1e-5, (500, 7))
+    q[:, 3] -= 1.5   # inside joint 4's range
+    effort = rng.normal(0, 5.0, (500, 7))
+    a = observe(s, t, q, effort=effort)
+    b = observe(s, t, q, effort=effort, estimator=lambda st, sm, pr: model_based(st, sm, pr))
+    np.testing.assert_array_equal(a.p2, b.p2)
+    values["kalman.input_gain"] = [0.0] * 6 + [1.0]       # one joint with input: it counts
+    s1 = settings_from_values(values, (config_dir(),))
+    c = observe(s1, t, q, effort=effort)
+    assert not np.allclose(c.p2[:, 6], a.p2[:, 6]) and np.array_equal(c.p2[:, :6], a.p2[:, :6])
