@@ -3,8 +3,9 @@
 A Panda that differs from example-robot-data's by drawn amounts (inertials, a tool, link-side
 friction, torque-sensor offsets; test/ftc_testing/panda_log.py), streamed at 1 kHz as a host
 logs it (host-clock stamps, lost ticks, repeated rows), with measured link-side torques in
-``effort``. Scored against the true velocity of each row (RMS over the joints), beside the
-backward difference on the stamps:
+``effort``. Scored against the true velocity of each row (RMS over the joints, from row 200
+on: the motion starts at speed, and the first samples' error is each filter's start from
+rest, not its tracking), beside the backward difference on the stamps:
 
 * the model-free Kalman filter ``ftc tune-observer`` writes from the positions of the log;
 * the model-free observer (Levant's differentiator of order 2, jerk bound 50 rad/s³);
@@ -32,6 +33,7 @@ from ftc_control.offline_observation.tuning import tune_file, write_tuned_params
 from ftc_testing import panda_log as PL  # noqa: E402
 
 SHIPPED = ROOT / "config" / "panda_observer.yaml"
+SKIP = 200     # rows: the start (see the module docstring)
 
 
 def held(est, n_in: int) -> np.ndarray:
@@ -89,7 +91,7 @@ def evaluate(seed: int, tmp: Path) -> dict[str, float]:
     n = log.stamp.size
     res = {}
     e = bd_on_stamps(log.stamp, log.q) - log.v_true
-    res["backward difference (stamps)"] = float(np.sqrt(np.mean(e[1:] ** 2)))
+    res["backward difference (stamps)"] = float(np.sqrt(np.mean(e[SKIP:] ** 2)))
     shipped = load_observer_settings(SHIPPED)
     mf_done = tune_file(csv, shipped, csv=cols)
     mf = tmp / f"mf_{seed}.yaml"
@@ -106,7 +108,7 @@ def evaluate(seed: int, tmp: Path) -> dict[str, float]:
         s = load_observer_settings(path)
         est = observe(s, log.stamp, log.q, effort=log.tau)
         e = held(est, n) - log.v_true
-        res[name] = float(np.sqrt(np.mean(e[1:] ** 2)))
+        res[name] = float(np.sqrt(np.mean(e[SKIP:] ** 2)))
     res["gamma (re-tuned)"] = mb_done.model_based.input_gain.round(2).tolist()
     return res
 

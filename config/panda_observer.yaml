@@ -17,11 +17,12 @@
 # whose true model differs from the URDF's by realistic amounts (masses +-10 %, inertias
 # +-20 %, a 0.3-0.8 kg tool, link-side friction, sensor offsets +-0.5 N.m; 1 kHz ticks
 # stamped by a host, 5 % of ticks lost, 5 % of rows repeated; bench/eval_panda_observer.py):
-# the likelihood of the log is highest without the model's input on every joint (ftc
-# tune-observer --model-input picks input_gain 0 for all seven), and that earlier (27) file
-# is more than 1000 times worse than this filter. So this file cannot be worse than the
-# model-free filter: it is that filter. Its noise was tuned by ftc tune-observer on such a
-# simulated Panda (positions: 2^19 counts/rev, 5e-6 rad noise); tune it on your robot:
+# the likelihood of the log is highest without the model's input (ftc tune-observer
+# --model-input picks input_gain 0 on all seven joints in three of four seeds, 0.25 on one
+# joint in the fourth), and that earlier (27) file has 680 to 7800 times this filter's error.
+# So this file is the model-free filter, with noise tuned by ftc tune-observer on such a
+# simulated Panda (2^19 counts/rev, 5e-6 rad noise): 1.02-1.08 x the error of the filter
+# tuned on each test log itself. Tune it on your robot:
 #
 # A better model, and the model in the filter, from your robot's own log:
 #   1. record a log of rich motion of every joint with the torques (a bag of /joint_states
