@@ -70,6 +70,7 @@ def source_bag(path: Path, chunk_size: int = 768 * 1024) -> dict[str, list[tuple
     return out
 
 
+@pytest.mark.wallclock
 def test_play_then_record_gives_same_messages_and_timing(tmp_path, ros_domain):
     src = tmp_path / "src"
     sent = source_bag(src)

@@ -80,6 +80,7 @@ def _cpu_seconds(pid: int) -> float:
     return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
+@pytest.mark.wallclock
 @pytest.mark.parametrize("sig, domain", [(signal.SIGINT, 133), (signal.SIGTERM, 134)])
 def test_signal_ends_node_with_status_0_within_2_s(sig, domain) -> None:
     proc = _start_probe(domain)
@@ -358,6 +359,7 @@ def _sigterm_stuck(domain: int, *argv: str) -> tuple[int, str, str, float]:
     ("teardown", "gil", 0, None),
     ("nowhere", "-", 0, None),
 ])
+@pytest.mark.wallclock
 def test_the_process_ends_by_the_stop_deadline(ros_domain: int, where: str, how: str,
                                                status: int, what: str | None) -> None:
     """Whatever holds up a stop, the process ends ``stop_deadline`` after SIGTERM, with the
@@ -379,6 +381,7 @@ def test_the_process_ends_by_the_stop_deadline(ros_domain: int, where: str, how:
     assert f"in {hung_in}" in err, err            # faulthandler's stack of the main thread
 
 
+@pytest.mark.wallclock
 @pytest.mark.parametrize("how", ["sleep", "gil"])
 def test_the_teardown_deadline_starts_when_the_node_has_stopped(ros_domain: int,
                                                                 how: str) -> None:

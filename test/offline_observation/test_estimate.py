@@ -269,9 +269,10 @@ def test_an_estimator_plugs_in_and_sees_the_accepted_samples_with_efforts():
 
 
 def test_efforts_drive_the_model_based_observer_on_a_urdf_robot(tmp_path):
-    """torque_source effort on the Panda (panda_observer.yaml, its URDF from the installed
-    package): the estimates over a recorded bag equal the core observer (27) stepped with U from
-    each sample's effort; a sample without efforts holds the last one, as the node does."""
+    """torque_source effort on the Panda (panda_observer.yaml's URDF from the installed
+    package, with observer (27)): the estimates over a recorded bag equal the core observer (27)
+    stepped with U from each sample's effort; a sample without efforts holds the last one, as
+    the node does."""
     pytest.importorskip("pinocchio")
     from ftc_control.cli.main import main as ftc
     from ftc_control.core.observers.model_based import VelocityObserver, commanded_acceleration
@@ -282,7 +283,11 @@ def test_efforts_drive_the_model_based_observer_on_a_urdf_robot(tmp_path):
     assert ftc(["sim", "--params", str(config_dir() / "panda_oftc1.yaml"), "--duration", "0.3",
                 "--output", str(tmp_path / "sim"), "--no-sensitivity", "--quiet",
                 "--set", "plant_simulator:publish_effort=true"]) == 0
-    settings = load_observer_settings(config_dir() / "panda_observer.yaml")
+    from ftc_control.core.simulation.scenario import node_section, read_params_file
+    from ftc_control.offline_observation.estimate import settings_from_values
+    doc = read_params_file(config_dir() / "panda_observer.yaml")
+    settings = settings_from_values(node_section(doc, "velocity_observer", "panda") | {
+        "observer_type": "finite_time", "l1": [10.0] * 7, "l2": [100.0] * 7}, (config_dir(),))
     assert settings.params["torque_source"] == "effort"
     log = read_bag(tmp_path / "sim" / "bag", "/joint_states", settings.joints)
     assert log.effort is not None and np.isfinite(log.effort).all()
@@ -299,3 +304,30 @@ def test_efforts_drive_the_model_based_observer_on_a_urdf_robot(tmp_path):
         st = obs.with_input(st, commanded_acceleration(settings.nominal, log.q[k], st.p2, last))
     assert ftc(["observe", str(tmp_path / "sim" / "bag"), str(tmp_path / "out"),
                 "--params", str(config_dir() / "panda_observer.yaml")]) == 0
+
+
+def test_kalman_with_a_zero_input_gain_runs_the_batches_and_equals_stepping():
+    """kalman.model_input with input_gain 0 on every joint (what ftc tune-observer writes when
+    the model does not help): the batched filter, identical to stepping with γ U = 0."""
+    pytest.importorskip("pinocchio")
+    from ftc_control.core.simulation.scenario import config_dir, node_section, read_params_file
+    from ftc_control.offline_observation.estimate import model_based, observe, settings_from_values
+
+    doc = read_params_file(config_dir() / "panda_observer.yaml")
+    values = node_section(doc, "velocity_observer", "panda")
+    values["kalman.model_input"] = True
+    values["kalman.input_gain"] = [0.0] * 7
+    s = settings_from_values(values, (config_dir(),))
+    assert s.nominal is not None
+    rng = np.random.default_rng(0)
+    t = np.arange(500) * 1e-3
+    q = 0.1 * np.sin(np.outer(t, np.arange(1, 8))) + rng.normal(0, 1e-5, (500, 7))
+    q[:, 3] -= 1.5   # inside joint 4's range
+    effort = rng.normal(0, 5.0, (500, 7))
+    a = observe(s, t, q, effort=effort)
+    b = observe(s, t, q, effort=effort, estimator=lambda st, sm, pr: model_based(st, sm, pr))
+    np.testing.assert_array_equal(a.p2, b.p2)
+    values["kalman.input_gain"] = [0.0] * 6 + [1.0]       # one joint with input: it counts
+    s1 = settings_from_values(values, (config_dir(),))
+    c = observe(s1, t, q, effort=effort)
+    assert not np.allclose(c.p2[:, 6], a.p2[:, 6]) and np.array_equal(c.p2[:, :6], a.p2[:, :6])

@@ -45,7 +45,8 @@ from ftc_control.core.observers import kalman as K
 from ftc_control.errors import FtcInputError
 
 __all__ = ["GATES", "JointFit", "KalmanTuning", "tune_kalman", "smooth", "derivative_bound",
-           "constant_velocity_error", "round_up"]
+           "constant_velocity_error", "round_up", "residual_bound", "INPUT_GAINS",
+           "tune_input_gain"]
 
 #: Manoeuvre gates tried (standard deviations; 0: none).
 GATES = (0.0, 5.0, 8.0)
@@ -138,8 +139,10 @@ def _start_point(t: np.ndarray, q: np.ndarray, reset: np.ndarray, order: int
 
 
 def _fit(tv: np.ndarray, qv: np.ndarray, rs: np.ndarray, model: str, gate: float,
-         progress: Callable[[float], None] | None) -> tuple[JointFit, ...]:
-    """Maximum-likelihood (s, r) per joint for one manoeuvre gate."""
+         progress: Callable[[float], None] | None, u: np.ndarray | None = None,
+         start: tuple[JointFit, ...] | None = None) -> tuple[JointFit, ...]:
+    """Maximum-likelihood (s, r) per joint for one manoeuvre gate (``u``: the model's
+    acceleration per sample, the filter's input, shape (N, n))."""
     from scipy.optimize import minimize
 
     order = K.MODELS[model]
@@ -149,7 +152,11 @@ def _fit(tv: np.ndarray, qv: np.ndarray, rs: np.ndarray, model: str, gate: float
     grid_r = np.arange(-4.0, 3.01, 1.0)
     for j in range(n):
         col = np.ascontiguousarray(qv[:, [j]])
+        uj = None if u is None else np.ascontiguousarray(u[:, [j]])
         s0, r0 = _start_point(tv, col[:, 0], rs, order)
+        if start is not None:    # a nearby optimum known: search around it
+            s0 = math.log10(start[j].process_noise)
+            r0 = math.log10(start[j].measurement_noise)
 
         def nll(x: np.ndarray) -> float:
             ls, lr = float(x[0]), float(x[1])
@@ -157,13 +164,13 @@ def _fit(tv: np.ndarray, qv: np.ndarray, rs: np.ndarray, model: str, gate: float
                 return 1e300
             cfg = K.KalmanConfig([10.0 ** ls], [10.0 ** lr], model=model,
                                  maneuver_gate=gate)
-            val, _, _ = K.log_likelihood(cfg, tv, col, reset=rs)
+            val, _, _ = K.log_likelihood(cfg, tv, col, reset=rs, u=uj)
             v = float(val[0])
             return v if math.isfinite(v) else 1e300
 
         best = (math.inf, s0, r0)
-        for ds in grid_s:
-            for dr in grid_r:
+        for ds in (grid_s if start is None else np.array([-2.0, 0.0, 2.0])):
+            for dr in (grid_r if start is None else np.array([-1.0, 0.0, 1.0])):
                 x = np.array([s0 + ds, r0 + dr])
                 v = nll(x)
                 if v < best[0]:
@@ -175,7 +182,7 @@ def _fit(tv: np.ndarray, qv: np.ndarray, rs: np.ndarray, model: str, gate: float
         at_bound = (ls <= s0 + grid_s[0] + 0.5 or ls >= s0 + grid_s[-1] - 0.5
                     or lr <= r0 + grid_r[0] + 0.5 or lr >= r0 + grid_r[-1] - 0.5)
         cfg = K.KalmanConfig([10.0 ** ls], [10.0 ** lr], model=model, maneuver_gate=gate)
-        val, cnt, mse = K.log_likelihood(cfg, tv, col, reset=rs)
+        val, cnt, mse = K.log_likelihood(cfg, tv, col, reset=rs, u=uj)
         fits.append(JointFit(10.0 ** ls, 10.0 ** lr, float(val[0]), int(cnt[0]),
                              float(math.sqrt(mse[0])), bool(at_bound)))
         if progress is not None:
@@ -197,7 +204,8 @@ def _stage(progress: Callable[[float], None] | None, lo: float, hi: float
 
 def tune_kalman(t: Any, q: Any, *, reset: Any = None, model: str = "constant_acceleration",
                 maneuver_gate: float | None = None, max_samples: int = 50_000,
-                progress: Callable[[float], None] | None = None) -> KalmanTuning:
+                progress: Callable[[float], None] | None = None, u: Any = None
+                ) -> KalmanTuning:
     """Noise of the per-joint Kalman filter from positions: likelihood, then held-out check.
 
     Parameters
@@ -221,6 +229,10 @@ def tune_kalman(t: Any, q: Any, *, reset: Any = None, model: str = "constant_acc
         changes little past that, and each evaluation runs the filter over them.
     progress : callable, optional
         Called with the fraction done.
+    u : array_like, shape (N, n), optional
+        The model's acceleration F̂ = U at each sample, the filter's known input
+        (``kalman.model_input``): the noise is then that of what the model does not
+        explain.
 
     Returns
     -------
@@ -239,8 +251,15 @@ def tune_kalman(t: Any, q: Any, *, reset: Any = None, model: str = "constant_acc
     if model not in K.MODELS:
         raise FtcInputError(f"model: expected one of {', '.join(K.MODELS)}, got {model!r}")
     rs = _runs(tv, np.zeros(tv.size, bool) if reset is None else np.asarray(reset, bool))
+    uv = None
+    if u is not None:
+        uv = np.ascontiguousarray(np.asarray(u, dtype=np.float64))
+        if uv.shape != qv.shape or not np.isfinite(uv).all():
+            raise FtcInputError(f"u: expected finite accelerations of shape {qv.shape}, got "
+                                f"{uv.shape}")
     if tv.size > max_samples:
         tv, qv, rs = tv[:max_samples], qv[:max_samples], rs[:max_samples]
+        uv = None if uv is None else uv[:max_samples]
     order = K.MODELS[model]
     need = 20 * (order + 2)
     if tv.size < need or not np.isfinite(qv).all() or not np.isfinite(tv).all():
@@ -255,16 +274,107 @@ def tune_kalman(t: Any, q: Any, *, reset: Any = None, model: str = "constant_acc
         r2[0] = True
         for i, g in enumerate(gates):
             fits = _fit(tv[:half], qv[:half], rs[:half], model, g,
-                        _stage(progress, 0.6 * i / len(gates), 0.6 * (i + 1) / len(gates)))
+                        _stage(progress, 0.6 * i / len(gates), 0.6 * (i + 1) / len(gates)),
+                        None if uv is None else uv[:half])
             _, _, mse = K.log_likelihood(_config(fits, model, g), tv[half:], qv[half:],
-                                         reset=r2)
+                                         reset=r2, u=None if uv is None else uv[half:])
             held_out[g] = np.sqrt(mse)
             scores[g] = float(np.sum(np.log(np.maximum(mse, 1e-300))))
         gate = min(gates, key=lambda g: scores[g])
     else:
         gate = gates[0]
-    fits = _fit(tv, qv, rs, model, gate, _stage(progress, 0.6 if scores else 0.0, 1.0))
+    fits = _fit(tv, qv, rs, model, gate, _stage(progress, 0.6 if scores else 0.0, 1.0), uv)
     return KalmanTuning(_config(fits, model, gate), fits, gate, held_out)
+
+
+#: Input gains γ tried for the Kalman filter with the model's acceleration as input.
+INPUT_GAINS = (0.0, 0.25, 0.5, 1.0)
+
+
+def tune_input_gain(t: Any, q: Any, u: Any, free: KalmanTuning, *, reset: Any = None,
+                    gains: tuple[float, ...] = INPUT_GAINS,
+                    progress: Callable[[float], None] | None = None
+                    ) -> tuple[KalmanTuning, np.ndarray, dict[float, np.ndarray]]:
+    """The Kalman filter with the input γ U: γ per joint among ``gains`` by maximum
+    likelihood, the noise tuned again for each (starting from the filter without input).
+
+    The likelihood of the position innovations judges what U is worth: a model whose
+    acceleration helps predict the next position raises it, one whose acceleration is
+    mostly error (sensor offsets, noise amplified by a light link's inverse inertia) lowers
+    it. γ = 0 is the filter without input (``free``, tuned on the same samples and gate).
+
+    Parameters
+    ----------
+    t, q, reset
+        The samples ``free`` was tuned on.
+    u : array_like, shape (N, n)
+        The model's acceleration at the samples.
+    free : KalmanTuning
+        The filter without input.
+
+    Returns
+    -------
+    tuning : KalmanTuning
+        The chosen noise per joint (γ applied outside: ``kalman.input_gain``).
+    gamma : numpy.ndarray, shape (n,)
+    nll : dict
+        γ -> negative log-likelihood per joint.
+    """
+    tv = np.asarray(t, dtype=np.float64)
+    qv = np.ascontiguousarray(np.asarray(q, dtype=np.float64))
+    uv = np.ascontiguousarray(np.asarray(u, dtype=np.float64))
+    rs = _runs(tv, np.zeros(tv.size, bool) if reset is None else np.asarray(reset, bool))
+    model = free.config.model
+    gate = free.maneuver_gate
+    table: dict[float, tuple[JointFit, ...]] = {0.0: free.joints}
+    rest = [g for g in gains if g > 0]
+    for i, g in enumerate(rest):
+        table[g] = _fit(tv, qv, rs, model, gate, _stage(progress, i / len(rest),
+                                                        (i + 1) / len(rest)), uv * g,
+                        start=free.joints)
+    n = qv.shape[1]
+    pick = [min(table, key=lambda g: table[g][j].nll) for j in range(n)]
+    joints = tuple(table[pick[j]][j] for j in range(n))
+    cfg = K.KalmanConfig([f.process_noise for f in joints], [f.measurement_noise for f in joints],
+                         model=model, maneuver_gate=gate)
+    nll = {g: np.array([f.nll for f in fits]) for g, fits in table.items()}
+    return KalmanTuning(cfg, joints, gate, free.held_out), np.array(pick), nll
+
+
+def residual_bound(acc: Any, u: Any, *, reset: Any = None, margin: float = 3.0,
+                   skip: int = 8) -> tuple[np.ndarray, np.ndarray]:
+    """Bound on the acceleration the model does not explain, per joint: for (27)/(43) with
+    F̂ = U, whose velocity error is driven by q̈ - U rather than by q̈ (Levant's bound of the
+    model-free observer, with the model's part taken out).
+
+    Parameters
+    ----------
+    acc : array_like, shape (N, n)
+        The smoothed acceleration of the log (:func:`smooth`, constant acceleration).
+    u : array_like, shape (N, n)
+        The model's acceleration at the samples.
+    reset : array_like of bool, shape (N,), optional
+    margin : float
+        Factor on the largest |q̈ - U| (docs/observer_tuning.md: 2-4).
+    skip : int
+        Samples after each start left out (the smoother's diffuse start).
+
+    Returns
+    -------
+    bound : numpy.ndarray, shape (n,)
+        ``margin`` x the largest |q̈ - U| per joint, rounded up to two digits.
+    peak : numpy.ndarray, shape (n,)
+    """
+    a = np.asarray(acc, dtype=np.float64)
+    uv = np.asarray(u, dtype=np.float64)
+    d = np.abs(a - uv)
+    mask = np.ones(d.shape[0], dtype=bool)
+    rs = _runs(np.zeros(d.shape[0]), np.zeros(d.shape[0], bool) if reset is None
+               else np.asarray(reset, bool))
+    for s0 in np.flatnonzero(rs):
+        mask[s0:s0 + skip] = False
+    peak = d[mask].max(axis=0) if mask.any() else d.max(axis=0)
+    return np.array([round_up(float(margin * p)) for p in peak]), peak
 
 
 @numba.njit(cache=True)
