@@ -27,3 +27,16 @@ class FtcInputError(FtcError, ValueError):
 
 class FtcBagError(FtcError, OSError):
     """A bag cannot be read or written (missing, truncated, exists already ...)."""
+
+
+class FtcTrajectoryError(FtcInputError):
+    """A trajectory command is refused (trajectory_msgs/JointTrajectory semantics).
+
+    ``field`` names the culprit as the message's fields are written, e.g.
+    ``points[3].positions[1]``, ``joint_names[2]`` or ``header.stamp``; the message says
+    what was expected and what came. A refused command changes nothing.
+    """
+
+    def __init__(self, field: str, message: str) -> None:
+        super().__init__(f"{field}: {message}")
+        self.field = field

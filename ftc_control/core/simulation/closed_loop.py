@@ -18,8 +18,8 @@ Time stamps are integers in nanoseconds (``t_k = k · period_ns``) and seconds a
 from __future__ import annotations
 
 from collections import deque
-from dataclasses import dataclass
-from typing import Any, Callable, Mapping, NamedTuple, Protocol
+from dataclasses import dataclass, field as dataclass_field
+from typing import Any, Callable, Mapping, NamedTuple, Protocol, Sequence
 
 import numpy as np
 
@@ -28,6 +28,7 @@ from ftc_control.core.observers.kalman import KalmanObserver
 from ftc_control.core.dynamics.model import RobotModel
 from ftc_control.core.observers.model_based import VelocityObserver, commanded_acceleration
 from ftc_control.core.control.reference import SineReference
+from ftc_control.core.control.trajectory import FollowerState, TrajectoryCommand, follow
 from ftc_control.core.simulation.scenario import ScenarioFile, build_node_objects
 from ftc_control.core.dynamics.sensor import SensorConfig, quantize
 from ftc_control.errors import FtcParameterError
@@ -229,6 +230,15 @@ class SimResult:
     tau_command : ndarray, shape (N, n), optional
         Torque commanded at sample ``k`` (equals ``tau`` unless the plant has a
         ``command_delay``); ``None`` means the same as ``tau``.
+    waypoint_ns : ndarray of int64, shape (K,)
+        ``reference_type: trajectory``: when the followed commands' points were due (a point
+        a later command replaced before it was due is left out).
+    waypoints : ndarray, shape (K, n)
+        Their positions (rad), NaN for joints a command did not name.
+    commands : list of (int, TrajectoryCommand)
+        The trajectory commands given, with the stamp of the sample that took each in (ns).
+    outcomes : list of (int, str or None)
+        Per command, in order: that stamp, and None (accepted) or the refusal's message.
     """
 
     stamp_ns: np.ndarray
@@ -245,6 +255,10 @@ class SimResult:
     joints: list[str]
     scenario: str
     tau_command: np.ndarray | None = None
+    waypoint_ns: np.ndarray = dataclass_field(default_factory=lambda: np.zeros(0, np.int64))
+    waypoints: np.ndarray = dataclass_field(default_factory=lambda: np.zeros((0, 0)))
+    commands: list[tuple[int, TrajectoryCommand]] = dataclass_field(default_factory=list)
+    outcomes: list[tuple[int, str | None]] = dataclass_field(default_factory=list)
 
     @property
     def t(self) -> np.ndarray:
@@ -255,9 +269,17 @@ class SimResult:
 Measure = Callable[[int, int, np.ndarray], np.ndarray]
 
 
+#: A trajectory command and when it arrives (ns): it is taken in at the first sample stamped
+#: later (-1: before the first sample).
+TrajectoryEvent = tuple[int, TrajectoryCommand]
+
+
 def simulate(scenario: ScenarioFile, duration: float, *,
              progress: Callable[[float], None] | None = None,
-             measure: Measure | None = None) -> SimResult:
+             measure: Measure | None = None,
+             trajectories: Sequence[TrajectoryEvent] = (),
+             on_outcome: Callable[[int, TrajectoryCommand, str | None], None] | None = None
+             ) -> SimResult:
     """Run a scenario for ``duration`` seconds of simulated time.
 
     Parameters
@@ -271,6 +293,14 @@ def simulate(scenario: ScenarioFile, duration: float, *,
     measure : callable, optional
         ``measure(k, stamp_ns, q) -> q_meas``, replacing the plant's sensor model
         (:meth:`Plant.measure`, from the ``sensor.*`` parameters).
+    trajectories : sequence of (arrival_ns, TrajectoryCommand)
+        With ``reference_type: trajectory``: the commands, each taken in at the first sample
+        stamped after its arrival, with now = that sample's stamp, exactly as the node takes
+        in what arrived between two measurements (:func:`~ftc_control.core.control.
+        trajectory.follow`). A file's command arrives at -1 (before the first sample).
+    on_outcome : callable, optional
+        ``on_outcome(stamp_ns, command, refusal)`` for every command taken in (``refusal``
+        None when accepted), e.g. to print what the node would log.
 
     Returns
     -------
@@ -295,6 +325,18 @@ def simulate(scenario: ScenarioFile, duration: float, *,
     cobj = build_node_objects("ftc_controller", pc)
     controller = Controller(cobj["controller"], cobj["nominal"])
     reference: SineReference = cobj["reference"]
+    follows = pc["reference_type"] == "trajectory"
+    if trajectories and not follows:
+        raise FtcParameterError("reference_type", "trajectory commands need reference_type "
+                                                  "'trajectory', got 'sine'")
+    traj_cfg = cobj["trajectory"]
+    events = sorted(trajectories, key=lambda e: e[0])
+    follower = FollowerState()
+    taken = 0
+    wp_t: list[np.ndarray] = []
+    wp_q: list[np.ndarray] = []
+    commands: list[tuple[int, TrajectoryCommand]] = []
+    outcomes: list[tuple[int, str | None]] = []
     measured_velocity = pc["velocity_source"] == "measured"
     if plant.period_ns != period_ns(pc["rate_hz"]):
         raise FtcParameterError("rate_hz", "plant and controller disagree on rate_hz")
@@ -315,7 +357,24 @@ def simulate(scenario: ScenarioFile, duration: float, *,
         t = stamp_seconds(state.stamp_ns)
         qm = plant.measure(k, state.q) if measure is None else measure(k, state.stamp_ns, state.q)
         obs = observer.init(t, qm) if obs is None else observer.step(obs, t, qm)
-        qd, vd, ad = reference(t)
+        if follows:
+            batch = []
+            while taken < len(events) and events[taken][0] < state.stamp_ns:
+                batch.append(events[taken][1])
+                taken += 1
+            fstep = follow(follower, state.stamp_ns, qm, batch, traj_cfg)
+            follower = fstep.state
+            qd, vd, ad = fstep.qd, fstep.vd, fstep.ad
+            for out in fstep.outcomes:
+                commands.append((state.stamp_ns, out.command))
+                outcomes.append((state.stamp_ns, None if out.error is None else str(out.error)))
+                if out.trajectory is not None:
+                    _keep_waypoints(wp_t, wp_q, out.trajectory)
+                if on_outcome is not None:
+                    on_outcome(state.stamp_ns, out.command,
+                               None if out.error is None else str(out.error))
+        else:
+            qd, vd, ad = reference(t)
         vel = state.v if measured_velocity else obs.p2
         # the implicit law plans over the coming hold interval; the last true step predicts it
         dt: float | None = None if t_prev is None else t - t_prev
@@ -336,4 +395,17 @@ def simulate(scenario: ScenarioFile, duration: float, *,
         if progress is not None and (k % every == 0 or k + 1 == steps):
             progress((k + 1) / steps)
     return SimResult(stamp_ns=stamps, joints=list(pp["joints"]), scenario=str(pc["scenario"]),
-                     tau_command=tau_cmd, **rec)
+                     tau_command=tau_cmd,
+                     waypoint_ns=np.concatenate(wp_t) if wp_t else np.zeros(0, np.int64),
+                     waypoints=np.concatenate(wp_q) if wp_q else np.zeros((0, n)),
+                     commands=commands, outcomes=outcomes, **rec)
+
+
+def _keep_waypoints(times: list[np.ndarray], positions: list[np.ndarray], traj: Any) -> None:
+    """Drop the waypoints a newly accepted trajectory replaced (due after its splice
+    instant), then add its own."""
+    for i, t in enumerate(times):
+        keep = t <= traj.splice_ns
+        times[i], positions[i] = t[keep], positions[i][keep]
+    times.append(np.asarray(traj.waypoint_ns, dtype=np.int64))
+    positions.append(np.asarray(traj.waypoints, dtype=float))

@@ -31,12 +31,14 @@ from ftc_control.core.control.laws import ControllerConfig
 from ftc_control.core.dynamics.model import PAPER_ACTUAL, PAPER_ESTIMATED, TwoLinkArm
 from ftc_control.core.observers.model_based import ObserverConfig
 from ftc_control.core.control.reference import SineReference
+from ftc_control.core.control.trajectory import TrajectoryConfig
 from ftc_control.core.spec import ParamSpec, flatten, validate
 from ftc_control.errors import FtcParameterError
 
 NODES = ("plant_simulator", "velocity_observer", "ftc_controller")
 TIMING_MODES = ("lockstep", "realtime")
 OBSERVER_TYPES = ("finite_time", "sliding_mode", "model_free", "kalman")
+REFERENCE_TYPES = ("sine", "trajectory")
 
 _J = -1  # "one value per joint"
 
@@ -324,6 +326,25 @@ CONTROLLER = SHARED + _model_rows("nominal_model", PAPER_ESTIMATED,
     ParamSpec("command_topic", "string", "",
               "if set, also publish std_msgs/Float64MultiArray torques (ordered by joints) here, "
               "for a ros2_control effort forward_command_controller", read_only=True),
+    ParamSpec("reference_type", "string", "sine",
+              "sine: q_d is the reference.* sine (the paper's scenarios); trajectory: hold the "
+              "measured position the controller starts at, then follow "
+              "trajectory_msgs/JointTrajectory commands on ~/joint_trajectory with "
+              "joint_trajectory_controller's semantics (docs/trajectories.md)",
+              choices=REFERENCE_TYPES, read_only=True),
+    ParamSpec("allow_partial_joints_goal", "bool", False,
+              "reference_type trajectory: accept commands that name only some of the joints "
+              "(the others stop smoothly and hold), as joint_trajectory_controller's "
+              "parameter; false: such commands are refused"),
+    ParamSpec("trajectory.stop_deceleration", "double_array", [5.0, 5.0],
+              "reference_type trajectory: deceleration of a stop (an empty command, the joints "
+              "a partial command leaves out) and of the settling after a last point given "
+              "with a velocity (rad/s²); the slowest joint sets the duration, at least 0.1 s",
+              low=0.0, low_open=True, length=_J),
+    ParamSpec("trajectory.check_limits", "bool", True,
+              "reference_type trajectory: refuse commands whose points or interpolation leave "
+              "the URDF's position limits, or whose interpolated velocity exceeds its velocity "
+              "limits (URDF models; the two-link model of (49) has none)"),
 ]
 
 TABLES: dict[str, list[ParamSpec]] = {
@@ -568,6 +589,20 @@ def kalman_config(p: Mapping[str, Any]) -> Any:
                         n=len(p["joints"]))
 
 
+def trajectory_config(p: Mapping[str, Any], nominal: Any) -> TrajectoryConfig:
+    """The controller's :class:`TrajectoryConfig`: its joints, the limits of its model (a
+    URDF's position and velocity limits; none for the two-link arm of (49)), and the
+    ``allow_partial_joints_goal`` and ``trajectory.*`` parameters."""
+    n = len(p["joints"])
+    lower = np.asarray(getattr(nominal, "lower", np.full(n, -np.inf)), dtype=float)
+    upper = np.asarray(getattr(nominal, "upper", np.full(n, np.inf)), dtype=float)
+    velocity = np.asarray(getattr(nominal, "velocity_limit", np.full(n, np.inf)), dtype=float)
+    return TrajectoryConfig(tuple(p["joints"]), lower, upper, velocity,
+                            np.asarray(p["trajectory.stop_deceleration"], dtype=float),
+                            allow_partial_joints_goal=bool(p["allow_partial_joints_goal"]),
+                            check_limits=bool(p["trajectory.check_limits"]))
+
+
 def reference_of(p: Mapping[str, Any]) -> SineReference:
     """The controller's reference trajectory."""
     return SineReference(p["reference.amplitude"], p["reference.frequency"],
@@ -646,12 +681,13 @@ def build_node_objects(node: str, p: Mapping[str, Any]) -> dict[str, Any]:
                                        f"expected 'measured', got {p['velocity_source']!r}")
         nominal = model_of(p, "nominal_model")
         reference = reference_of(p)
-        if uses_urdf(p):   # the reference must stay inside the robot's limits
+        if uses_urdf(p) and p["reference_type"] == "sine":   # inside the robot's limits
             amp = np.abs(np.asarray(p["reference.amplitude"], dtype=float))
             off = np.asarray(p["reference.offset"], dtype=float)
             _check_limits(nominal, "reference.amplitude", off - amp, off + amp,
                           amp * 2.0 * math.pi * float(p["reference.frequency"]))
-        return {"controller": cfg, "nominal": nominal, "reference": reference}
+        return {"controller": cfg, "nominal": nominal, "reference": reference,
+                "trajectory": trajectory_config(p, nominal)}
     raise FtcParameterError("node", f"unknown node {node!r}")
 
 
