@@ -26,11 +26,13 @@ import yaml
 from ftc_control.cli.launch import Graph
 from ftc_control.cli.progress import Progress
 from ftc_control.core.simulation.metrics import LATE_SHARE_LIMIT
-from ftc_control.core.simulation.scenario import load_scenario_with, scenario_path
+from ftc_control.core.simulation.scenario import config_dir, load_scenario_with, scenario_path
 from ftc_control.core.dynamics.urdf import resolve_urdf_path
 from ftc_control.errors import FtcBagError, FtcError
 
 SCENARIOS = ("ftc_state", "oftc1", "oftc2", "fidc")
+#: Scenarios that follow trajectory commands, with the trajectory file each is sent (config/).
+TRAJECTORY_SCENARIOS = {"panda_trajectory": "panda_waypoints.yaml"}
 MODULES = {
     "plant_simulator": "ftc_control.nodes.plant_simulator",
     "velocity_observer": "ftc_control.nodes.velocity_observer",
@@ -70,11 +72,19 @@ def register(sub: Any) -> None:
                     "(ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST unless set); set ROS_DOMAIN_ID to "
                     "keep parallel runs apart.",
         epilog="example: ftc demo --scenario all --duration 5 --output runs/demo")
-    p.add_argument("--scenario", choices=SCENARIOS + ("all",), default="all",
-                   help="which scenario of config/ to run (default: all, compared)")
-    p.add_argument("--duration", type=float, default=3.0, metavar="S",
+    p.add_argument("--scenario", choices=SCENARIOS + ("all",) + tuple(TRAJECTORY_SCENARIOS),
+                   default="all",
+                   help="which scenario of config/ to run (default: all: the paper's four, "
+                        "compared); panda_trajectory: the Panda following waypoints "
+                        "(config/panda_waypoints.yaml, sent as a JointTrajectory)")
+    p.add_argument("--duration", type=float, default=None, metavar="S",
                    help="simulated seconds per scenario (default: 3: the transient and two "
-                        "periods of the reference)")
+                        "periods of the reference; a trajectory scenario: until 1 s after its "
+                        "last point)")
+    p.add_argument("--trajectory", metavar="TRAJ",
+                   help="a trajectory file (or bag) to send to the controller before the run "
+                        "starts (sets reference_type: trajectory); default for "
+                        "panda_trajectory: config/panda_waypoints.yaml")
     p.add_argument("--output", default="runs/demo", metavar="DIR",
                    help="output folder (default: runs/demo; DIR/bag must not exist)")
     p.add_argument("--mode", choices=("lockstep", "realtime"), default="lockstep",
@@ -88,14 +98,18 @@ def register(sub: Any) -> None:
     p.set_defaults(func=run)
 
 
-def _namespaced_params(src: Path, dst: Path, mode: str) -> Path:
-    """The params file with node keys that match under any namespace (``/**/node``)."""
+def _namespaced_params(src: Path, dst: Path, mode: str, follows: bool = False) -> Path:
+    """The params file with node keys that match under any namespace (``/**/node``);
+    ``follows``: with ``reference_type: trajectory`` for the controller."""
     doc = yaml.safe_load(src.read_text())
     out = {}
     for key, value in doc.items():
         out[key if key.startswith("/") else f"/**/{key}"] = value
     shared = out.setdefault("/**", {}).setdefault("ros__parameters", {})
     shared["timing_mode"] = mode
+    if follows:
+        ctl = out.setdefault("/**/ftc_controller", {}).setdefault("ros__parameters", {})
+        ctl["reference_type"] = "trajectory"
     # the copy lives elsewhere: a urdf_path relative to the original file must stay valid
     for section in out.values():
         params = section.get("ros__parameters", {}) if isinstance(section, dict) else {}
@@ -146,6 +160,15 @@ class Monitor:
             JointState, topic, cb, QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT),
             raw=True)
 
+    def trajectory_publisher(self, topic: str) -> Any:
+        """A reliable JointTrajectory publisher on ``topic`` (as the controller subscribes)."""
+        from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+        from trajectory_msgs.msg import JointTrajectory
+        qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
+                         reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.VOLATILE)
+        return self.node.create_publisher(JointTrajectory, topic, qos)
+
     def spin(self, seconds: float) -> None:
         """Serve callbacks for about ``seconds``."""
         self.executor.spin_once(timeout_sec=seconds)
@@ -176,8 +199,10 @@ def _wait(monitor: Monitor, graph: Graph, until: Any, alive: list[str], timeout:
 
 
 def run_scenario(graph: Graph, monitor: Monitor, name: str, params: Path, ns: str,
-                 duration: float, progress: Progress, done: float, share: float) -> None:
-    """One scenario in the running graph (the recorder is already up)."""
+                 duration: float, progress: Progress, done: float, share: float,
+                 trajectory: list[Any] | None = None) -> None:
+    """One scenario in the running graph (the recorder is already up); ``trajectory``: the
+    commands (arrival, TrajectoryCommand) to publish before the plant starts."""
     ros = ["--ros-args", "--params-file", str(params)]
     if ns:
         ros += ["-r", f"__ns:={ns}", "-r", f"/clock:={ns}/clock"]
@@ -193,11 +218,26 @@ def run_scenario(graph: Graph, monitor: Monitor, name: str, params: Path, ns: st
         edges[f"{ns}/velocity_observer/joint_states"].append("ftc_controller")
     if sc.params["velocity_observer"]["observer_type"] != "model_free":
         edges[f"{ns}/ftc_controller/torque"].append("velocity_observer")
+    pub = None
+    if trajectory:
+        # published before the first sample: the controller takes it in at sample 0, as
+        # ftc sim --trajectory does; the recorder subscribes once it sees this publisher
+        pub = monitor.trajectory_publisher(f"{ns}/ftc_controller/joint_trajectory")
+        edges[f"{ns}/ftc_controller/joint_trajectory"] = ["bag_recorder", "ftc_controller"]
     alive = ["bag_recorder", obs, ctl]
     # lockstep loses nothing only if every subscription is up before the first sample
     _wait(monitor, graph, lambda: monitor.subscribed(edges), alive, 60,
           f"the recorder, observer and controller of {name} to connect")
     monitor.spin(0.3)   # announced is not yet matched: give the matching a moment
+    if pub is not None and trajectory:
+        from rclpy.duration import Duration
+        from ftc_control.messages.joint_trajectory import to_cdr
+        for _arrival, cmd in trajectory:
+            pub.publish(to_cdr(cmd))
+        if not pub.wait_for_all_acked(Duration(seconds=5.0)):
+            raise NodeDied(f"the trajectory of {name} was not acknowledged by the controller "
+                           f"and the recorder within 5 s")
+        monitor.spin(0.3)
     monitor.watch(f"{ns}/plant/ground_truth")
     graph.start(plant, MODULES["plant_simulator"],
                 ros + ["-p", f"max_duration:={float(duration)}",
@@ -223,7 +263,7 @@ def run(args: argparse.Namespace) -> int:
     from ftc_control.report.from_bag import runs_from_bag
     from ftc_control.report.markdown import write_report
 
-    if not (args.duration > 0):
+    if args.duration is not None and not (args.duration > 0):
         raise FtcError(f"--duration: expected a positive number of seconds, got {args.duration}")
     out = Path(args.output)
     bag = out / "bag"
@@ -236,6 +276,20 @@ def run(args: argparse.Namespace) -> int:
     else:
         names = list(SCENARIOS) if args.scenario == "all" else [args.scenario]
         chosen = [(n, scenario_path(n)) for n in names]
+    traj_file = args.trajectory
+    if traj_file is None and len(chosen) == 1 and chosen[0][0] in TRAJECTORY_SCENARIOS:
+        traj_file = str(config_dir() / TRAJECTORY_SCENARIOS[chosen[0][0]])
+    trajectory = None
+    if traj_file:
+        from ftc_control.cli.trajectory_input import load_events
+        if len(chosen) != 1:
+            raise FtcError("--trajectory: one scenario at a time (--scenario NAME or --params)")
+        trajectory = load_events(traj_file)
+    duration = args.duration
+    if duration is None:
+        duration = 3.0 if not trajectory else 1.0 + max(
+            (c.stamp_ns + (c.points[-1].time_from_start_ns if c.points else 0)) * 1e-9
+            for _t, c in trajectory)
     out.mkdir(parents=True, exist_ok=True)
     (out / "params").mkdir(exist_ok=True)
     env = dict(os.environ)
@@ -250,9 +304,10 @@ def run(args: argparse.Namespace) -> int:
                     ["-o", str(bag), "--exclude", r"(^|/)(rosout|parameter_events)$"])
         progress(0.0)
         for i, (name, src) in enumerate(chosen):
-            params = _namespaced_params(src, out / "params" / f"{name}.yaml", args.mode)
+            params = _namespaced_params(src, out / "params" / f"{name}.yaml", args.mode,
+                                        follows=trajectory is not None)
             run_scenario(graph, monitor, name, params, f"/{name}" if namespaced else "",
-                         args.duration, progress, i / len(chosen), 1 / len(chosen))
+                         duration, progress, i / len(chosen), 1 / len(chosen), trajectory)
         progress(1.0)
         codes = graph.stop(["bag_recorder"], grace=10.0)
         if codes["bag_recorder"] != 0:
@@ -279,11 +334,11 @@ def run(args: argparse.Namespace) -> int:
     for text in late_warnings(latency):
         print(f"ftc demo: warning: {text}", file=sys.stderr)
     params = None
-    if not args.no_sensitivity:
+    if not args.no_sensitivity and trajectory is None:   # the studies re-run the sine
         params = {n: load_scenario_with(p) for n, p in chosen}
     files = write_report(runs, out, params=params, mode=args.mode, latency=latency or None)
     if not args.quiet:
-        sim = args.duration * len(chosen)
+        sim = duration * len(chosen)
         print(f"ftc demo: {len(chosen)} scenario(s), {sim:g} s simulated in {wall:.1f} s; "
               f"wrote {bag}, {out / 'report.md'}, {out / 'metrics.json'} and "
               f"{sum(f.suffix == '.png' for f in files)} figures", file=sys.stderr)

@@ -3,7 +3,8 @@
 Sub-commands: ``demo`` (the live ROS graph), ``sim`` (the same scenario offline), ``report``
 (figures and metrics from a bag), ``observe`` (the velocity observer over a recorded log),
 ``tune`` (gains from the paper's conditions), ``montecarlo`` (robustness over drawn plants),
-``tune-observer`` (observer gains from a log's positions) and ``bag info``. Each sub-command lives in its own module with ``register(subparsers)``; modules
+``tune-observer`` (observer gains from a log's positions), ``send-trajectory`` (a
+trajectory to a running controller) and ``bag info``. Each sub-command lives in its own module with ``register(subparsers)``; modules
 are imported lazily so that ``ftc --help`` is fast and ``ftc sim`` needs no ROS.
 """
 from __future__ import annotations
@@ -24,6 +25,7 @@ _COMMANDS = (
     ("tune", "ftc_control.cli.tune"),
     ("montecarlo", "ftc_control.cli.montecarlo"),
     ("tune-observer", "ftc_control.cli.tune_observer"),
+    ("send-trajectory", "ftc_control.cli.send_trajectory"),
 )
 
 

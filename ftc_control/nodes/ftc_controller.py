@@ -9,6 +9,15 @@ computes the torque with :class:`ftc_control.core.control.laws.Controller`, and 
 * optionally std_msgs/Float64MultiArray on ``command_topic``, ordered by ``joints``, for a
   ros2_control effort ``forward_command_controller``.
 
+With ``reference_type: trajectory`` it holds the measured position it starts at and follows
+trajectory_msgs/JointTrajectory commands on ``~/joint_trajectory`` (reliable, depth 10), with
+joint_trajectory_controller's semantics (:mod:`ftc_control.core.control.trajectory`,
+docs/trajectories.md). In lockstep a command is taken in at the next measurement, with now =
+its stamp (as ``ftc sim --trajectory``); in realtime a worker thread prepares it off the control
+path and the callback swaps it in at a period boundary (:mod:`ftc_control.nodes.
+trajectory_worker`). Every command is logged once: accepted, or refused with the field and
+the point, the motion going on unchanged.
+
 It is event-driven (no timers): one torque per measurement. Gains change live with
 ``ros2 param set`` (the whole new set is validated first); on shutdown it publishes zero
 torque once. Nothing non-finite is ever published: a non-finite torque becomes zero, with an
@@ -24,20 +33,30 @@ import numpy as np
 from rclpy.context import Context
 from rclpy.duration import Duration
 from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
+from trajectory_msgs.msg import JointTrajectory
 
 from ftc_control.core.control.laws import Controller
+from ftc_control.core.control.trajectory import (FollowerState, Outcome, TrajectoryCommand,
+                                                 TrajectoryPoint, follow)
 from ftc_control.core.simulation.scenario import build_node_objects
 from ftc_control.core.simulation.closed_loop import stamp_seconds
-from ftc_control.errors import FtcInputError
+from ftc_control.errors import FtcInputError, FtcTrajectoryError
 from ftc_control.nodes.common import (PUBLISH, Throttle, all_finite, bind_parameters,
                                       decode_positions, finite_or_zero, loop_input_qos)
 from ftc_control.messages.joint_state import (JointSelector, JointStateEncoder, decode_joint_state,
                                            encode_float64_multi_array)
+from ftc_control.messages.joint_trajectory import from_cdr
 from ftc_control.nodes.runtime import STOP_DEADLINE, run_node
+from ftc_control.nodes.trajectory_worker import SWITCH_INTERVAL, TrajectoryPreparer
 
 PAIR_BUFFER = 32
+#: ``~/joint_trajectory``: reliable and volatile, as joint_trajectory_controller subscribes.
+TRAJECTORY_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
+                            reliability=ReliabilityPolicy.RELIABLE,
+                            durability=DurabilityPolicy.VOLATILE)
 
 
 class Law:
@@ -47,12 +66,22 @@ class Law:
         objs = build_node_objects("ftc_controller", p)
         self.controller = Controller(objs["controller"], objs["nominal"])
         self.reference = objs["reference"]
+        self.trajectory = objs["trajectory"]
+        self.follows = p["reference_type"] == "trajectory"
         self.measured = p["velocity_source"] == "measured"
 
     def warm_up(self, n: int) -> None:
         """Evaluate the reference and the law once for ``n`` joints, results discarded
         (numba's first call loads or compiles the kernels; see the observer's warm_up)."""
         qd, vd, ad = self.reference(0.0)
+        if self.follows:   # the trajectory kernels: accept a two-point command, sample it
+            cfg = self.trajectory
+            q0 = np.clip(np.zeros(n), cfg.lower, cfg.upper)
+            pt = [TrajectoryPoint(q0, np.zeros(0), np.zeros(0), np.zeros(0), t)
+                  for t in (100_000_000, 200_000_000)]
+            cmd = TrajectoryCommand(cfg.joints, tuple(pt))
+            step = follow(FollowerState(), 0, q0, [cmd], cfg)
+            qd, vd, ad = step.qd, step.vd, step.ad
         _tau, _u, state = self.controller.step(None, np.zeros(n), np.zeros(n), qd, vd, ad)
         self.controller.step(state, np.zeros(n), np.zeros(n), qd, vd, ad)  # with its state
 
@@ -81,6 +110,14 @@ class FtcControllerNode(Node):
         self.ctl_state_before: Any = None
         self.last_dt: float | None = None
         self.period = 1.0 / float(p["rate_hz"])
+        # the trajectory follower: its state, the commands waiting for the next sample
+        # (lockstep, or before the first sample), the realtime worker
+        self.follower = FollowerState()
+        self.pending: list[TrajectoryCommand] = []
+        self.preparer: TrajectoryPreparer | None = None
+        if self.law.follows and p["timing_mode"] == "realtime":
+            sys.setswitchinterval(SWITCH_INTERVAL)
+            self.preparer = TrajectoryPreparer(int(round(1e9 * self.period)), self._refused)
         qos = loop_input_qos(p["timing_mode"])
         # kernels first: on a fresh checkout numba compiles them for seconds, and a node that
         # is matched but not spinning meanwhile would let a peer send into the void
@@ -94,9 +131,13 @@ class FtcControllerNode(Node):
         if not self.law.measured:
             self.create_subscription(JointState, "velocity_observer/joint_states",
                                      self._on_estimate, qos, raw=True)
+        # serialized: rclpy's own conversion of a 1,000-point message holds the GIL for
+        # 10-17 ms; it is decoded where it costs no control period (see _on_trajectory)
+        self.create_subscription(JointTrajectory, "~/joint_trajectory", self._on_trajectory,
+                                 TRAJECTORY_QOS, raw=True)
         self.get_logger().info(
             f"ftc_controller: law {p['law']}, velocity {p['velocity_source']}, joints "
-            f"{self.joints}, {p['timing_mode']}")
+            f"{self.joints}, {p['timing_mode']}, reference {p['reference_type']}")
 
     def _apply(self, law: Law) -> None:
         self.law = law
@@ -137,6 +178,41 @@ class FtcControllerNode(Node):
         else:
             self._remember(self.v_by_stamp, stamp, v)
 
+    def _on_trajectory(self, data: bytes) -> None:
+        if not self.law.follows:
+            self.warn.warn("trajectory", "ignoring a JointTrajectory on ~/joint_trajectory: "
+                                         "reference_type is 'sine' (set reference_type: "
+                                         "trajectory to follow trajectories)")
+            return
+        if self.preparer is not None and self.follower.trajectory is not None:
+            self.preparer.submit(data)           # realtime: prepared off the control path
+            return
+        try:
+            cmd = from_cdr(data)
+        except FtcTrajectoryError as exc:
+            self._refused(None, exc)
+            return
+        self.pending.append(cmd)                 # taken in at the next sample
+
+    def _refused(self, cmd: TrajectoryCommand | None, exc: FtcTrajectoryError) -> None:
+        what = "a JointTrajectory" if cmd is None else f"a trajectory ({cmd.describe()})"
+        self.get_logger().error(f"refused {what}: {exc}; the motion goes on unchanged")
+
+    def _accepted(self, cmd: TrajectoryCommand, traj: Any, how: str = "") -> None:
+        due = traj.waypoint_ns
+        span = (f", points due {due[0] * 1e-9:.6g} .. {due[-1] * 1e-9:.6g} s" if due.size
+                else ", stopping")
+        notes = "".join(f"; {n}" for n in traj.notes)
+        self.get_logger().info(f"accepted a trajectory ({cmd.describe()}): follows it from "
+                               f"{traj.splice_ns * 1e-9:.6g} s{span}{how}{notes}")
+
+    def _log_outcomes(self, outcomes: tuple[Outcome, ...]) -> None:
+        for out in outcomes:
+            if out.error is not None:
+                self._refused(out.command, out.error)
+            else:
+                self._accepted(out.command, out.trajectory)
+
     @staticmethod
     def _remember(buf: OrderedDict, stamp: int, value: Any) -> None:
         buf[stamp] = value
@@ -152,6 +228,7 @@ class FtcControllerNode(Node):
             self.q_by_stamp.clear()
             self.v_by_stamp.clear()
             self.ctl_state = self.ctl_state_before = None
+            self.follower = FollowerState()   # a new run: hold where it now is
         elif self.last_stamp is not None and stamp == self.last_stamp:
             self.ctl_state = self.ctl_state_before      # a repeat: answer it the same way
             dt = self.last_dt
@@ -162,10 +239,14 @@ class FtcControllerNode(Node):
             dt = step if step <= 2.0 * self.period else None
             if dt is None:
                 self.ctl_state = None
+        answered = self.last_stamp
         self.last_stamp = stamp
         self.last_dt = dt
         t = stamp_seconds(stamp)
-        qd, vd, ad = self.law.reference(t)
+        if self.law.follows:
+            qd, vd, ad = self._trajectory_reference(stamp, answered, q)
+        else:
+            qd, vd, ad = self.law.reference(t)
         self.ctl_state_before = self.ctl_state
         tau, _u, self.ctl_state = self.law.controller.step(self.ctl_state, q, v, qd, vd, ad, dt)
         tau, ok = finite_or_zero(tau)
@@ -175,6 +256,36 @@ class FtcControllerNode(Node):
         self._publish_torque(stamp, tau)      # first: the plant waits for it
         self.pub_ref.publish(self.encoder.encode(stamp, qd, vd))
 
+    def _trajectory_reference(self, stamp: int, answered: int | None, q: np.ndarray
+                              ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """q_d, q̇_d, q̈_d at ``stamp``: swap in what the worker prepared (realtime), take in
+        what arrived (lockstep), sample."""
+        if self.preparer is not None:
+            prep = self.preparer.take()
+            if prep is not None:
+                ok = (prep.base is self.follower.trajectory
+                      and (answered is None or answered <= prep.trajectory.splice_ns))
+                if ok:
+                    self.follower = FollowerState(prep.trajectory, 0, True)
+                    self._accepted(prep.command, prep.trajectory,
+                                   f" (prepared in {1e3 * prep.seconds:.2f} ms)")
+                prep.done(ok)
+        commands, self.pending = self.pending, []
+        step = follow(self.follower, stamp, q, commands, self.law.trajectory)
+        self.follower = step.state
+        if step.outcomes:
+            self._log_outcomes(step.outcomes)
+        if self.preparer is not None:
+            self.preparer.publish_state(self.follower.trajectory, stamp, self.law.trajectory)
+        if not (all_finite(step.qd) and all_finite(step.vd) and all_finite(step.ad)):
+            # cannot happen (acceptance checks the interpolation), and must not go out
+            self.warn.warn("nonfinite_ref", "non-finite trajectory reference: holding the "
+                                            "measured position", error=True)
+            self.follower = FollowerState()
+            step = follow(self.follower, stamp, q, [], self.law.trajectory)
+            self.follower = step.state
+        return step.qd, step.vd, step.ad
+
     def _publish_torque(self, stamp: int, tau: np.ndarray) -> None:
         self.pub_tau.publish(self.encoder.encode(stamp, self.empty, self.empty, tau))
         if self.pub_cmd is not None:
@@ -182,6 +293,8 @@ class FtcControllerNode(Node):
 
     def before_shutdown(self) -> None:
         """Publish zero torque once, stamped with the last measurement's stamp."""
+        if self.preparer is not None:
+            self.preparer.close()
         stamp = self.last_stamp if self.last_stamp is not None else 0
         self._publish_torque(stamp, np.zeros(len(self.joints)))
         # the process ends right after this: let the reliable subscribers acknowledge it

@@ -1,7 +1,7 @@
 """The signals a report needs, from an offline simulation or from a bag."""
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -31,6 +31,10 @@ class RunData:
     scenario : str
     source : str
         Where the data came from ("ftc sim", a bag path ...).
+    waypoint_t : ndarray, shape (K,)
+        When the points of the trajectories followed were due (s); empty for a sine.
+    waypoints : ndarray, shape (K, n)
+        Their positions (rad), NaN for joints a command did not name.
     """
 
     t: np.ndarray
@@ -43,11 +47,35 @@ class RunData:
     joints: list[str]
     scenario: str
     source: str = ""
+    waypoint_t: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    waypoints: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))
 
     @classmethod
     def from_sim(cls, r: SimResult) -> RunData:
         """From an offline simulation."""
-        return cls(r.t, r.q, r.v, r.qd, r.vd, r.p2, r.tau, list(r.joints), r.scenario, "ftc sim")
+        return cls(r.t, r.q, r.v, r.qd, r.vd, r.p2, r.tau, list(r.joints), r.scenario, "ftc sim",
+                   waypoint_t=r.waypoint_ns * 1e-9, waypoints=r.waypoints)
+
+    def waypoint_rows(self) -> list[dict[str, Any]]:
+        """Per waypoint inside the run: its time, and at the sample nearest to it the
+        tracking error ``q - q_d`` and the reference's distance from it ``q_d - waypoint``
+        (0 where the reference passes it; NaN for joints it does not name)."""
+        rows: list[dict[str, Any]] = []
+        if self.waypoint_t.size == 0 or self.t.size == 0:
+            return rows
+        for tw, pw in zip(self.waypoint_t, self.waypoints):
+            if tw < self.t[0] - 1e-9 or tw > self.t[-1] + 1e-9:
+                continue
+            k = int(np.argmin(np.abs(self.t - tw)))
+            err = self.q[k] - self.qd[k]
+            off = self.qd[k] - pw
+            rows.append({"t_s": float(tw), "sample_t_s": float(self.t[k]),
+                         "tracking_error_rad": {j: float(err[i])
+                                                for i, j in enumerate(self.joints)},
+                         "reference_minus_waypoint_rad": {
+                             j: (float(off[i]) if np.isfinite(off[i]) else None)
+                             for i, j in enumerate(self.joints)}})
+        return rows
 
     @property
     def estimated(self) -> np.ndarray:
@@ -71,6 +99,19 @@ class RunData:
             for j in self.joints:
                 m["joints"][j]["rms_velocity_error_rad_s"] = \
                     sub["joints"][j]["rms_velocity_error_rad_s"]
+        rows = self.waypoint_rows()
+        if rows:
+            first = rows[0]["t_s"]
+            after = self.t >= first - 1e-9
+            e = (self.q - self.qd)[after]
+            m["waypoints"] = {
+                "window_after_first_waypoint": [first, float(self.t[-1])],
+                "joints": {j: {"rms_tracking_error_after_first_waypoint_rad":
+                               float(np.sqrt(np.mean(e[:, i] ** 2))),
+                               "max_tracking_error_after_first_waypoint_rad":
+                               float(np.max(np.abs(e[:, i])))}
+                           for i, j in enumerate(self.joints)},
+                "points": rows}
         m["scenario"] = self.scenario
         m["source"] = self.source
         m["duration_s"] = float(self.t[-1] - self.t[0])

@@ -22,6 +22,7 @@ TITLES = {
     "fidc": "FIDC (50), measured velocity",
     "oftc1_implicit": "OFTC1, implicit: controller (22) + observer (27), tuned gains",
     "oftc2_implicit": "OFTC2, implicit: controller (42) + observer (43), tuned gains",
+    "panda_trajectory": "Panda following JointTrajectory waypoints",
 }
 COLORS = {"ftc_state": "tab:gray", "oftc1": "tab:blue", "oftc2": "tab:orange",
           "fidc": "tab:red", "oftc1_implicit": "tab:cyan", "oftc2_implicit": "tab:olive"}
@@ -100,13 +101,52 @@ def torque_figure(run: RunData, path: Path) -> Path:
     return _save(fig, path)
 
 
+def waypoint_figure(run: RunData, path: Path) -> Path:
+    """A trajectory run per joint: q_d and q with the waypoints (left), the tracking error
+    with the waypoint times marked and its value there (right)."""
+    n = len(run.joints)
+    rows = run.waypoint_rows()
+    tw = np.array([r["t_s"] for r in rows])
+    fig, axes = plt.subplots(n, 2, figsize=(12, 2.8 * n), squeeze=False, sharex=True)
+    e = run.q - run.qd
+    for j, name in enumerate(run.joints):
+        ax = axes[j, 0]
+        ax.plot(run.t, run.qd[:, j], color="tab:blue", lw=1.0, label="reference q_d")
+        ax.plot(run.t, run.q[:, j], color="k", lw=0.8, ls="--", label="actual q")
+        inside = (run.waypoint_t >= run.t[0]) & (run.waypoint_t <= run.t[-1])
+        ax.plot(run.waypoint_t[inside], run.waypoints[inside, j], "o", color="tab:red", ms=4,
+                label="waypoints")
+        ax.set_ylabel(f"{name} (rad)")
+        ax.grid(alpha=0.3)
+        ax.legend(loc="upper right", fontsize=8)
+        ax = axes[j, 1]
+        ax.plot(run.t, e[:, j], color="tab:blue", lw=0.9)
+        for t in tw:
+            ax.axvline(t, color="tab:red", lw=0.5, ls=":")
+        if rows:
+            ax.plot(tw, [r["tracking_error_rad"][name] for r in rows], "o", color="tab:red",
+                    ms=4, label="e at the waypoints")
+            ax.legend(loc="upper right", fontsize=8)
+        ax.axhline(0.0, color="k", lw=0.5)
+        ax.set_ylabel(f"{name} e = q - q_d (rad)")
+        ax.grid(alpha=0.3)
+    for ax in axes[-1]:
+        ax.set_xlabel("time (s)")
+    fig.suptitle(f"Trajectory and tracking error at the waypoints: {title_of(run.scenario)}")
+    return _save(fig, path)
+
+
 def run_figures(run: RunData, outdir: Path) -> list[Path]:
-    """The three figures of one run, named ``<scenario>_<what>.png``."""
+    """The figures of one run, named ``<scenario>_<what>.png`` (``_waypoints`` for a run
+    that followed trajectory commands)."""
     outdir.mkdir(parents=True, exist_ok=True)
     s = run.scenario
-    return [velocity_figure(run, outdir / f"{s}_velocity.png"),
-            tracking_figure(run, outdir / f"{s}_tracking_error.png"),
-            torque_figure(run, outdir / f"{s}_torque.png")]
+    out = [velocity_figure(run, outdir / f"{s}_velocity.png"),
+           tracking_figure(run, outdir / f"{s}_tracking_error.png"),
+           torque_figure(run, outdir / f"{s}_torque.png")]
+    if run.waypoint_t.size:
+        out.append(waypoint_figure(run, outdir / f"{s}_waypoints.png"))
+    return out
 
 
 def comparison_figures(runs: Sequence[RunData], outdir: Path) -> list[Path]:

@@ -13,6 +13,7 @@ publishes zero torque with the last stamp again).
 """
 from __future__ import annotations
 
+import struct
 from pathlib import Path
 from typing import Any
 
@@ -20,7 +21,10 @@ import numpy as np
 
 from ftc_control.bags.reader import BagReader
 from ftc_control.errors import FtcBagError
+from ftc_control.core.control.trajectory import TrajectoryCommand
+from ftc_control.errors import FtcTrajectoryError
 from ftc_control.messages.joint_state import decode_joint_state
+from ftc_control.messages.joint_trajectory import MSGTYPE as TRAJ_TYPE, from_cdr
 from ftc_control.report.data import RunData
 
 GT = "/plant/ground_truth"
@@ -28,6 +32,8 @@ REF = "/ftc_controller/reference"
 EST = "/velocity_observer/joint_states"
 TAU = "/ftc_controller/torque"
 LAT = "/plant/loop_latency"
+TRAJ = "/ftc_controller/joint_trajectory"
+CLOCK = "/clock"
 
 
 def find_runs(topics: list[str]) -> list[str]:
@@ -145,8 +151,106 @@ def _runs(reader: BagReader, path: str | Path, labels: dict[str, str] | None
         tau[:-1] = applied[1:]
         tau[-1] = _field(tau_cmd, stamps[-1:], "effort", n)[0] if tau_cmd else applied[-1]
         tau = np.where(np.isfinite(tau), tau, 0.0)
-        runs.append(RunData(stamps * 1e-9, q, v, qd, vd, p2, tau, joints, label, str(path)))
+        wt, wq = _waypoints(reader, prefix, stamps, joints)
+        runs.append(RunData(stamps * 1e-9, q, v, qd, vd, p2, tau, joints, label, str(path),
+                            waypoint_t=wt, waypoints=wq))
         lat = latency_of(reader, prefix)
         if lat is not None:
             latency[label] = lat
     return runs, latency
+
+
+def trajectory_topics(reader: BagReader) -> list[str]:
+    """The bag's topics of trajectory_msgs/msg/JointTrajectory."""
+    return [t.topic for t in reader.topics if t.msgtype == TRAJ_TYPE]
+
+
+def _clock_ns(data: bytes) -> int:
+    """The time of a rosgraph_msgs/Clock in CDR (little or big endian)."""
+    sec, nsec = struct.unpack_from("<iI" if data[1] else ">iI", data, 4)
+    return int(sec) * 1_000_000_000 + int(nsec)
+
+
+def trajectory_commands(reader: BagReader, topic: str
+                        ) -> list[tuple[int, TrajectoryCommand | FtcTrajectoryError]]:
+    """The JointTrajectory messages of ``topic``, with when they arrived in the run's time.
+
+    The arrival is the simulated time of the latest ``/clock`` (of the topic's namespace, or
+    the root) recorded *before* the message: the lockstep sample after which it came, so that
+    the controller (and ``ftc sim``) takes it in at the next sample; -1 if none came before
+    (before the first sample). A bag without a clock maps its own start to -1 and the rest
+    by the log times (``log - start - 1`` ns), as ``bag_player`` replays it from the start of
+    a run. A message that cannot be decoded comes as its error (in the order it came).
+    """
+    prefix = topic[: -len(TRAJ)] if topic.endswith(TRAJ) else ""
+    names = {t.topic for t in reader.topics}
+    clock = prefix + CLOCK if prefix + CLOCK in names else (CLOCK if CLOCK in names else None)
+    wanted = [topic] + ([clock] if clock else [])
+    out: list[tuple[int, TrajectoryCommand | FtcTrajectoryError]] = []
+    cur_log: int | None = None      # the latest clock: its log time and value
+    cur_val = -1
+    prev_val = -1                   # the latest clock logged before cur_log
+    start = reader.start_ns
+    for t, _ty, log, data in reader.messages(wanted):
+        if t == clock:
+            try:
+                value = _clock_ns(data)
+            except (struct.error, IndexError):
+                continue
+            if cur_log is None or log > cur_log:
+                prev_val = cur_val
+            cur_log, cur_val = log, value
+            continue
+        if clock is None:
+            arrival = log - start - 1
+        elif cur_log is None:
+            arrival = -1
+        else:
+            arrival = cur_val if cur_log < log else prev_val
+        try:
+            out.append((int(arrival), from_cdr(data)))
+        except FtcTrajectoryError as exc:
+            out.append((int(arrival), exc))
+    return out
+
+
+def _waypoints(reader: BagReader, prefix: str, stamps: np.ndarray, joints: list[str]
+               ) -> tuple[np.ndarray, np.ndarray]:
+    """Waypoint times (s) and positions of the run's recorded trajectory commands.
+
+    A command is taken to start at its stamp, or (stamp 0) at the first sample after its
+    arrival; its points due from then on are kept, and a later command drops the earlier
+    points due after its own start (as the controller replaces them). A refused command
+    cannot be told from the bag: its points show as waypoints the reference does not pass
+    (the report's ``q_d - waypoint`` column).
+    """
+    topic = prefix + TRAJ
+    n = len(joints)
+    if topic not in {t.topic for t in reader.topics} or stamps.size == 0:
+        return np.zeros(0), np.zeros((0, n))
+    times: list[np.ndarray] = []
+    pos: list[np.ndarray] = []
+    index = {j: i for i, j in enumerate(joints)}
+    for arrival, cmd in trajectory_commands(reader, topic):
+        if isinstance(cmd, FtcTrajectoryError) or not cmd.points:
+            continue
+        later = stamps[stamps > arrival]
+        if later.size == 0:
+            continue
+        now = int(later[0])
+        start = cmd.stamp_ns or now
+        splice = max(start, now)
+        due = np.array([start + p.time_from_start_ns for p in cmd.points], dtype=np.int64)
+        q = np.full((due.size, n), np.nan)
+        for c, name in enumerate(cmd.joint_names):
+            if name in index:
+                q[:, index[name]] = [p.positions[c] if len(p.positions) > c else np.nan
+                                     for p in cmd.points]
+        keep = due >= splice
+        for i, t in enumerate(times):
+            times[i], pos[i] = t[t <= splice], pos[i][t <= splice]
+        times.append(due[keep])
+        pos.append(q[keep])
+    if not times:
+        return np.zeros(0), np.zeros((0, n))
+    return np.concatenate(times) * 1e-9, np.concatenate(pos)

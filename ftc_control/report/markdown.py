@@ -185,6 +185,42 @@ def _payload_section(sens: Mapping[str, Any], duration: float) -> list[str]:
     return md + [""]
 
 
+#: Rows of the waypoint table in report.md (metrics.json has them all).
+WAYPOINT_ROWS = 30
+
+
+def _waypoint_section(runs: Sequence[RunData], metrics: Mapping[str, Any]) -> list[str]:
+    """The trajectory runs: RMS error after the first waypoint, the error at each waypoint."""
+    md: list[str] = []
+    for r in runs:
+        w = metrics[r.scenario].get("waypoints")
+        if not w:
+            continue
+        first, last = w["window_after_first_waypoint"]
+        md += [f"## Trajectory: {r.scenario}", "",
+               f"{len(w['points'])} waypoints in the run; from the first ({_fmt(first, 's')}) to "
+               f"the end ({_fmt(last, 's')}):", "",
+               "| joint | RMS e (rad) | max e (rad) |", "|---|---|---|"]
+        for j, x in w["joints"].items():
+            md.append(f"| {j} | {_fmt(x['rms_tracking_error_after_first_waypoint_rad'])} | "
+                      f"{_fmt(x['max_tracking_error_after_first_waypoint_rad'])} |")
+        md += ["", f"At each waypoint (figure `{r.scenario}_waypoints.png`): the tracking error "
+               "e = q - q_d per joint, and the largest |q_d - waypoint| over the joints it names "
+               "(0: the reference passes it; more: the command was replaced, or refused, before "
+               "it).", "",
+               "| t (s) | " + " | ".join(f"e {j}" for j in r.joints) + " | max |q_d - wp| |",
+               "|---|" + "---|" * (len(r.joints) + 1)]
+        for row in w["points"][:WAYPOINT_ROWS]:
+            off = [abs(v) for v in row["reference_minus_waypoint_rad"].values() if v is not None]
+            md.append(f"| {_fmt(row['t_s'], digits=6)} | "
+                      + " | ".join(_fmt(row["tracking_error_rad"][j]) for j in r.joints)
+                      + f" | {_fmt(max(off) if off else float('nan'))} |")
+        if len(w["points"]) > WAYPOINT_ROWS:
+            md.append(f"| ... | {len(w['points']) - WAYPOINT_ROWS} more in metrics.json |")
+        md.append("")
+    return md
+
+
 def write_report(runs: Sequence[RunData], outdir: Path, *,
                  params: Mapping[str, ScenarioFile] | None = None, mode: str = "offline",
                  latency: Mapping[str, Mapping[str, float]] | None = None,
@@ -273,6 +309,7 @@ def write_report(runs: Sequence[RunData], outdir: Path, *,
                       f"{_fmt(x['torque_total_variation_nm'])} |")
     md.append("")
 
+    md += _waypoint_section(runs, metrics)
     md += ["## The paper's claims, checked", "",
            "### 1. \"The observer helps to estimate joint velocities fast and accurately\" "
            "(Figures 2 and 5)", ""]

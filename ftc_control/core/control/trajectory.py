@@ -80,6 +80,8 @@ from ftc_control.errors import FtcTrajectoryError
 NS = 1_000_000_000
 #: Shortest stop or settling segment (s).
 MIN_STOP_S = 0.1
+#: Longest (a longer one comes from absurd velocities: refused) (s).
+MAX_STOP_S = 3600.0
 #: Samples per segment (beyond its ends) at which positions and velocities are checked.
 CHECK_SAMPLES = 16
 #: max |H1''(s)| on [0, 1] of the quintic Hermite basis H1(s) = s - 6s³ + 8s⁴ - 3s⁵ (the
@@ -505,12 +507,41 @@ def _dense(cmd: TrajectoryCommand) -> _Points:
     return _Points(t, p, v, a, has_v, has_a)
 
 
+def _shape_preserving(ts: np.ndarray, p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Knot velocities and accelerations of the inner knots of a positions-only run that keep
+    each segment monotone (between its two waypoints).
+
+    Velocities: Fritsch and Butland's weighted harmonic mean of the neighbouring slopes (the
+    PCHIP rule; 0 where the slope changes sign: at a turning point the reference stops),
+    limited to twice the smaller of the two slopes; accelerations 0. A quintic Hermite
+    segment with zero end accelerations and end slopes in [0, 2Δ] (Δ its mean slope) is
+    monotone (checked on a grid of the slope pairs in the tests), so the interpolation never
+    leaves the range of its two waypoints, and with them the joint limits.
+    """
+    h = np.diff(ts)[:, None]
+    d = np.diff(p, axis=0) / h
+    dl, dr = d[:-1], d[1:]
+    hl, hr = h[:-1], h[1:]
+    w1 = 2.0 * hr + hl
+    w2 = hr + 2.0 * hl
+    same = dl * dr > 0.0
+    with np.errstate(divide="ignore", invalid="ignore"):
+        v = np.where(same, (w1 + w2) / (w1 / dl + w2 / dr), 0.0)
+    cap = 2.0 * np.minimum(np.abs(dl), np.abs(dr))
+    v = np.clip(v, -cap, cap)
+    return v, np.zeros_like(v)
+
+
 def _knot_segments(ts: np.ndarray, p: np.ndarray, v: np.ndarray, a: np.ndarray,
-                   has_v: np.ndarray, has_a: np.ndarray) -> np.ndarray:
-    """Segment coefficients (K-1, k, 6) through knots at ``ts`` (s) (module docstring).
+                   has_v: np.ndarray, has_a: np.ndarray, shape_preserving: bool = False
+                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Segment coefficients (K-1, k, 6) through knots at ``ts`` (s) (module docstring), and
+    the velocity and acceleration at the last knot.
 
     ``has_v[0]``, ``has_v[-1]`` must be true (the splice state; the end, at rest when the
-    last point has positions only). ``v``, ``a`` are filled where missing (copies).
+    last point has positions only). ``v``, ``a`` are filled where missing (copies). With
+    ``shape_preserving`` the positions-only runs take :func:`_shape_preserving` knot states
+    instead of the cubic spline's.
     """
     from scipy.interpolate import CubicSpline
 
@@ -531,13 +562,18 @@ def _knot_segments(ts: np.ndarray, p: np.ndarray, v: np.ndarray, a: np.ndarray,
         e = i
         while not has_v[e]:
             e += 1
-        cs = CubicSpline(ts[b:e + 1], p[b:e + 1], bc_type=((1, v[b]), (1, v[e])))
-        inner = ts[b + 1:e]
-        v[b + 1:e] = cs(inner, 1)
-        a[b + 1:e] = cs(inner, 2)
+        if shape_preserving:
+            v[b + 1:e], a[b + 1:e] = _shape_preserving(ts[b:e + 1], p[b:e + 1])
+            ends = (np.zeros(p.shape[1]), np.zeros(p.shape[1]))
+        else:
+            cs = CubicSpline(ts[b:e + 1], p[b:e + 1], bc_type=((1, v[b]), (1, v[e])))
+            inner = ts[b + 1:e]
+            v[b + 1:e] = cs(inner, 1)
+            a[b + 1:e] = cs(inner, 2)
+            ends = (cs(ts[b], 2), cs(ts[e], 2))
         known_a[b + 1:e] = True
-        spline_a.setdefault(b, []).append(cs(ts[b], 2))
-        spline_a.setdefault(e, []).append(cs(ts[e], 2))
+        spline_a.setdefault(b, []).append(ends[0])
+        spline_a.setdefault(e, []).append(ends[1])
         i = e + 1
     # 2. the cubic Hermite end accelerations of every segment (the knot velocities are all
     #    known now): the cubic segments' own, and the one-sided values for step 3
@@ -576,7 +612,39 @@ def _knot_segments(ts: np.ndarray, p: np.ndarray, v: np.ndarray, a: np.ndarray,
     if cubic.any():
         coeffs[cubic] = _cubic(p[:-1][cubic], v[:-1][cubic], p[1:][cubic], v[1:][cubic],
                                hs[cubic])
-    return coeffs
+    a_end = acc1[-1] if cubic[-1] else a[-1]
+    return coeffs, v[-1], a_end
+
+
+def _commanded(kt: np.ndarray, kp: np.ndarray, kv: np.ndarray, ka: np.ndarray,
+               hv: np.ndarray, ha: np.ndarray, decel: np.ndarray, shape_preserving: bool
+               ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The commanded joints' piece: breaks (the knots, then the end of the settling segment
+    if the last knot moves), coefficients and the held end position."""
+    k = kp.shape[1]
+    ts = (kt - kt[0]) * 1e-9
+    if kt.size > 1:
+        try:
+            seg, v_end, a_end = _knot_segments(ts, kp, kv, ka, hv, ha, shape_preserving)
+        except (ValueError, np.linalg.LinAlgError) as exc:   # values too large to spline
+            raise FtcTrajectoryError("points", f"the interpolation cannot be computed "
+                                               f"({exc})") from None
+    else:
+        seg, v_end, a_end = np.zeros((0, k, 6)), kv[-1], ka[-1]
+    cb = kt.astype(np.int64)
+    ce = kp[-1].copy()
+    t_set = _settle_time(v_end, a_end, decel)
+    if not t_set < MAX_STOP_S:
+        raise FtcTrajectoryError(f"points[{kt.size - 2 if kt.size > 1 else 0}]",
+                                 f"the last point's velocity {_fmt(float(np.max(np.abs(v_end))))}"
+                                 f" rad/s would take {t_set:.3g} s to settle (expected less "
+                                 f"than {MAX_STOP_S:g} s)")
+    if t_set > 0.0:
+        zero = np.zeros(k)
+        settle = _quintic(ce, v_end, a_end, ce, zero, zero, np.full(k, t_set))
+        seg = np.concatenate([seg, settle[None]])
+        cb = np.concatenate([cb, [cb[-1] + int(round(t_set * NS))]])
+    return cb, seg, ce
 
 
 def _state_at(traj: Trajectory, stamp: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -678,6 +746,7 @@ def accept(current: Trajectory, command: TrajectoryCommand, now_ns: int,
         keep = keep[1:]
     k = idx.size
     missing = np.setdiff1d(np.arange(n), idx)
+    knots = None
     if keep.size:
         if direct:
             kt = t_abs[keep]
@@ -694,64 +763,76 @@ def accept(current: Trajectory, command: TrajectoryCommand, now_ns: int,
             ha = np.concatenate([[True], pts.has_a[keep]])
         if not hv[-1]:             # a positions-only last point is reached at rest
             hv[-1] = ha[-1] = True
-        ts = (kt - kt[0]) * 1e-9
-        seg = _knot_segments(ts, kp, kv, ka, hv, ha) if kt.size > 1 else \
-            np.zeros((0, k, 6))
-        cb = kt.astype(np.int64)
-        ce = kp[-1].copy()
-        # the state at the last knot (for the settling segment)
-        if seg.shape[0]:
-            hl = ts[-1] - ts[-2]
-            c = seg[-1]
-            v_end = c[:, 1] + hl * (2 * c[:, 2] + hl * (3 * c[:, 3] + hl * (4 * c[:, 4]
-                                                                            + hl * 5 * c[:, 5])))
-            a_end = 2 * c[:, 2] + hl * (6 * c[:, 3] + hl * (12 * c[:, 4] + hl * 20 * c[:, 5]))
-        else:
-            v_end, a_end = kv[-1], ka[-1]
-        t_set = _settle_time(v_end, a_end, config.stop_deceleration[idx])
-        if t_set > 0.0:
-            zero = np.zeros(k)
-            settle = _quintic(ce, v_end, a_end, ce, zero, zero, np.full(k, t_set))
-            seg = np.concatenate([seg, settle[None]])
-            cb = np.concatenate([cb, [cb[-1] + int(round(t_set * NS))]])
-    else:
-        cb = np.array([splice], dtype=np.int64)
-        seg = np.zeros((0, k, 6))
-        ce = p_s[idx].copy()
+        knots = (kt, kp, kv, ka, hv, ha)
     # the joints the command leaves out (all of them for an empty command): stop and hold
     t_stop, c_stop, p_stop = _stop(p_s[missing], v_s[missing], a_s[missing],
                                    config.stop_deceleration[missing])
+    if not t_stop < MAX_STOP_S:
+        raise FtcTrajectoryError("joint_names", f"stopping the joints the command leaves out "
+                                                f"would take {t_stop:.3g} s")
     mb = np.array([splice] if t_stop == 0.0 else [splice, splice + int(round(t_stop * NS))],
                   dtype=np.int64)
     mc = c_stop[None] if t_stop > 0.0 else np.zeros((0, missing.size, 6))
-    # both on common breaks, over the joints in the controller's order
-    union = np.union1d(cb, mb)
-    new = np.zeros((union.size - 1, n, 6))
-    end = np.empty(n)
-    if k:
-        new[:, idx] = _on_breaks(cb, seg, ce, union)
-        end[idx] = ce
-    if missing.size:
-        new[:, missing] = _on_breaks(mb, mc, p_stop, union)
-        end[missing] = p_stop
     if direct:
-        pre_b, pre_c = np.array([union[0]], dtype=np.int64), np.zeros((0, n, 6))
+        pre_b, pre_c = np.array([t_abs[0]], dtype=np.int64), np.zeros((0, n, 6))
     else:
         pre_b, pre_c = _prefix(current, now, splice)
     first_new = pre_c.shape[0]
-    breaks = np.concatenate([pre_b[:-1], union]).astype(np.int64)
-    coeffs = np.concatenate([pre_c, new])
-    # sampled checks of the new part: finite, inside the limits
     lo, hi, vm = config.lower, config.upper, config.velocity
     p_slack = np.maximum(0.0, np.maximum(lo - p_s, p_s - hi)) if not direct else np.zeros(n)
     v_slack = np.maximum(0.0, np.abs(v_s) - vm) if not direct else np.zeros(n)
-    kind, s, j, value, tau = _check_kernel(breaks, coeffs, first_new, lo, hi, vm, p_slack,
-                                           v_slack, CHECK_SAMPLES, bool(config.check_limits))
-    if kind:
-        _refuse_sampled(kind, s, j, value, tau, breaks, first_new, command, idx, t_abs, splice,
-                        config, keep, direct)
-    if not np.all(np.isfinite(end)):
-        raise FtcTrajectoryError("points", "the trajectory's end position is not finite")
+    # positions-only runs: the C² cubic spline; if that leaves the position limits, the
+    # shape-preserving knot states (which stay between the waypoints), else refused
+    may_retry = knots is not None and not knots[4].all()
+    for shape_preserving in (False, True):
+        if knots is not None:
+            with np.errstate(all="ignore"):    # overflow is caught by the finite checks
+                cb, seg, ce = _commanded(*knots, config.stop_deceleration[idx],
+                                         shape_preserving)
+        else:
+            cb, seg, ce = np.array([splice], dtype=np.int64), np.zeros((0, k, 6)), p_s[idx]
+        # both on common breaks, over the joints in the controller's order
+        union = np.union1d(cb, mb)
+        new = np.zeros((union.size - 1, n, 6))
+        end = np.empty(n)
+        if k:
+            new[:, idx] = _on_breaks(cb, seg, ce, union)
+            end[idx] = ce
+        if missing.size:
+            new[:, missing] = _on_breaks(mb, mc, p_stop, union)
+            end[missing] = p_stop
+        breaks = np.concatenate([pre_b[:-1], union]).astype(np.int64)
+        coeffs = np.concatenate([pre_c, new])
+        # sampled checks of the new part: finite, inside the limits
+        kind, s, j, value, tau = _check_kernel(breaks, coeffs, first_new, lo, hi, vm, p_slack,
+                                               v_slack, CHECK_SAMPLES,
+                                               bool(config.check_limits))
+        if kind == 0:
+            if shape_preserving:
+                notes.append("the C² spline through the positions-only points leaves the "
+                             "joint limits: shape-preserving knot velocities (0 where the "
+                             "motion turns) and accelerations (0 at the points) used instead")
+            break
+        if kind == 2 and may_retry and not shape_preserving:
+            first_error = (kind, s, j, value, tau, breaks)
+            continue
+        if not shape_preserving:
+            _refuse_sampled(kind, s, j, value, tau, breaks, first_new, command, idx, t_abs,
+                            splice, config, keep, direct)
+        try:                     # name what the spline did, and what the alternative would
+            _refuse_sampled(kind, s, j, value, tau, breaks, first_new, command, idx, t_abs,
+                            splice, config, keep, direct)
+        except FtcTrajectoryError as alternative:
+            try:
+                _refuse_sampled(*first_error[:5], first_error[5], first_new, command, idx,
+                                t_abs, splice, config, keep, direct)
+            except FtcTrajectoryError as exc:
+                raise FtcTrajectoryError(exc.field, f"{str(exc)[len(exc.field) + 2:]} (a "
+                                                    f"shape-preserving interpolation would "
+                                                    f"not do either: {alternative})") from None
+    if not np.all(np.isfinite(end)) or not np.all(np.isfinite(coeffs)):
+        raise FtcTrajectoryError("points", "the interpolation is not finite (values too "
+                                           "large)")
     wp = np.full((keep.size, n), np.nan)
     if keep.size:
         wp[:, idx] = pts.p[keep]
