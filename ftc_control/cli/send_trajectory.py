@@ -47,7 +47,10 @@ def register(sub: Any) -> None:
     p.add_argument("--trajectory-topic", metavar="TOPIC",
                    help="with a bag: its JointTrajectory topic (default: the only one)")
     p.add_argument("--wait", type=float, default=10.0, metavar="S",
-                   help="wait up to S seconds for a subscriber (default: 10)")
+                   help="wait up to S seconds for the subscribers (default: 10)")
+    p.add_argument("--subscribers", type=int, default=1, metavar="N",
+                   help="publish once the topic has N subscribers (default: 1; e.g. 2: the "
+                        "controller and a bag_recorder that should record it)")
     p.add_argument("--quiet", action="store_true", help="say nothing on success")
     p.set_defaults(func=run)
 
@@ -57,6 +60,8 @@ def run(args: argparse.Namespace) -> int:
     from ftc_control.cli.trajectory_input import load_events
     from ftc_control.messages.joint_trajectory import to_cdr
 
+    if args.subscribers < 1:
+        raise FtcError(f"--subscribers: expected a count >= 1, got {args.subscribers}")
     if not (args.wait >= 0):
         raise FtcError(f"--wait: expected seconds >= 0, got {args.wait}")
     if args.stamp is not None and not (args.stamp >= 0):
@@ -79,9 +84,10 @@ def run(args: argparse.Namespace) -> int:
                          durability=DurabilityPolicy.VOLATILE)
         pub = node.create_publisher(JointTrajectory, args.topic, qos)
         deadline = time.monotonic() + args.wait
-        while pub.get_subscription_count() == 0:
+        while pub.get_subscription_count() < args.subscribers:
             if time.monotonic() > deadline:
-                print(f"ftc send-trajectory: error: no subscriber on {pub.topic_name} within "
+                print(f"ftc send-trajectory: error: {pub.get_subscription_count()} of "
+                      f"{args.subscribers} subscriber(s) on {pub.topic_name} within "
                       f"{args.wait:g} s (is ftc_controller running, on this ROS_DOMAIN_ID, "
                       f"with this topic?)", file=sys.stderr)
                 return 1

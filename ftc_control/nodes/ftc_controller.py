@@ -48,7 +48,7 @@ from ftc_control.nodes.common import (PUBLISH, Throttle, all_finite, bind_parame
                                       decode_positions, finite_or_zero, loop_input_qos)
 from ftc_control.messages.joint_state import (JointSelector, JointStateEncoder, decode_joint_state,
                                            encode_float64_multi_array)
-from ftc_control.messages.joint_trajectory import from_cdr
+from ftc_control.messages.joint_trajectory import from_cdr, to_cdr
 from ftc_control.nodes.runtime import STOP_DEADLINE, run_node
 from ftc_control.nodes.trajectory_worker import SWITCH_INTERVAL, TrajectoryPreparer
 
@@ -79,7 +79,7 @@ class Law:
             q0 = np.clip(np.zeros(n), cfg.lower, cfg.upper)
             pt = [TrajectoryPoint(q0, np.zeros(0), np.zeros(0), np.zeros(0), t)
                   for t in (100_000_000, 200_000_000)]
-            cmd = TrajectoryCommand(cfg.joints, tuple(pt))
+            cmd = from_cdr(to_cdr(TrajectoryCommand(cfg.joints, tuple(pt))))  # + the decoder
             step = follow(FollowerState(), 0, q0, [cmd], cfg)
             qd, vd, ad = step.qd, step.vd, step.ad
         _tau, _u, state = self.controller.step(None, np.zeros(n), np.zeros(n), qd, vd, ad)
@@ -198,20 +198,21 @@ class FtcControllerNode(Node):
         what = "a JointTrajectory" if cmd is None else f"a trajectory ({cmd.describe()})"
         self.get_logger().error(f"refused {what}: {exc}; the motion goes on unchanged")
 
-    def _accepted(self, cmd: TrajectoryCommand, traj: Any, how: str = "") -> None:
+    def _accepted(self, stamp: int, cmd: TrajectoryCommand, traj: Any, how: str = "") -> None:
         due = traj.waypoint_ns
-        span = (f", points due {due[0] * 1e-9:.6g} .. {due[-1] * 1e-9:.6g} s" if due.size
+        span = (f", points due {due[0] * 1e-9:.9g} .. {due[-1] * 1e-9:.9g} s" if due.size
                 else ", stopping")
         notes = "".join(f"; {n}" for n in traj.notes)
-        self.get_logger().info(f"accepted a trajectory ({cmd.describe()}): follows it from "
-                               f"{traj.splice_ns * 1e-9:.6g} s{span}{how}{notes}")
+        self.get_logger().info(f"accepted a trajectory ({cmd.describe()}) at "
+                               f"{stamp * 1e-9:.9g} s: follows it from "
+                               f"{traj.splice_ns * 1e-9:.9g} s{span}{how}{notes}")
 
-    def _log_outcomes(self, outcomes: tuple[Outcome, ...]) -> None:
+    def _log_outcomes(self, stamp: int, outcomes: tuple[Outcome, ...]) -> None:
         for out in outcomes:
             if out.error is not None:
                 self._refused(out.command, out.error)
             else:
-                self._accepted(out.command, out.trajectory)
+                self._accepted(stamp, out.command, out.trajectory)
 
     @staticmethod
     def _remember(buf: OrderedDict, stamp: int, value: Any) -> None:
@@ -267,14 +268,14 @@ class FtcControllerNode(Node):
                       and (answered is None or answered <= prep.trajectory.splice_ns))
                 if ok:
                     self.follower = FollowerState(prep.trajectory, 0, True)
-                    self._accepted(prep.command, prep.trajectory,
+                    self._accepted(stamp, prep.command, prep.trajectory,
                                    f" (prepared in {1e3 * prep.seconds:.2f} ms)")
                 prep.done(ok)
         commands, self.pending = self.pending, []
         step = follow(self.follower, stamp, q, commands, self.law.trajectory)
         self.follower = step.state
         if step.outcomes:
-            self._log_outcomes(step.outcomes)
+            self._log_outcomes(stamp, step.outcomes)
         if self.preparer is not None:
             self.preparer.publish_state(self.follower.trajectory, stamp, self.law.trajectory)
         if not (all_finite(step.qd) and all_finite(step.vd) and all_finite(step.ad)):

@@ -7,7 +7,7 @@ and the control callback only swaps the prepared trajectory in at a period bound
 
 1. the worker decodes the serialized message and accepts it against the trajectory being
    followed, with now = the last answered stamp plus a *lead* (two periods, or 1.5 times the
-   longest of the recent preparations, whichever is longer): the splice instant lies a little
+   longest of the recent acceptances, whichever is longer): the splice instant lies a little
    ahead, so the samples answered meanwhile still follow the old trajectory, which the new
    one equals up to its splice instant;
 2. at the next control period the callback swaps it in, provided it was built on the
@@ -128,13 +128,14 @@ class TrajectoryPreparer:
             data = self._queue.get()
             if data is None or self._closed:
                 return
-            start = time.perf_counter()
             try:
                 cmd = from_cdr(data)
             except FtcTrajectoryError as exc:
                 self._on_refused(None, exc)
                 continue
-            self._prepare(cmd, start)
+            # the lead covers the acceptance, which starts from the state at the splice (the
+            # decoding above does not: it happens once, whatever the splice instant)
+            self._prepare(cmd, time.perf_counter())
 
     def _prepare(self, cmd: TrajectoryCommand, start: float) -> None:
         while not self._closed:
