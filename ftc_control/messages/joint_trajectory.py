@@ -5,8 +5,9 @@ Four sources give the same command:
 * a message object, duck-typed: rclpy's generated class or a ``rosbags`` message (the fields
   ``header.stamp.sec/nanosec``, ``joint_names``, ``points[i].positions/velocities/
   accelerations/effort``, ``points[i].time_from_start.sec/nanosec``): :func:`from_message`;
-* serialized CDR bytes (a raw subscription, a bag record), decoded by the ``rosbags`` type
-  store of ROS 2 Jazzy: :func:`from_cdr` (and :func:`to_cdr` the other way);
+* serialized CDR bytes (a raw subscription, a bag record): :func:`from_cdr`, a decoder of
+  its own (below: rosbags' is ten times slower for long trajectories), and :func:`to_cdr`
+  the other way, by the ``rosbags`` type store of ROS 2 Jazzy;
 * a YAML file with the message's fields, times in seconds (docs/trajectories.md):
   :func:`load_yaml`, :func:`from_yaml_doc`, :func:`to_yaml_doc`.
 
@@ -18,12 +19,14 @@ number) raise :class:`~ftc_control.errors.FtcTrajectoryError` naming the field.
 from __future__ import annotations
 
 import math
+import struct
 from functools import lru_cache
 from pathlib import Path
 from typing import Any, Mapping
 
 import numpy as np
 import yaml
+from numba import njit
 
 from ftc_control.core.control.trajectory import TrajectoryCommand, TrajectoryPoint
 from ftc_control.errors import FtcTrajectoryError
@@ -56,6 +59,79 @@ def _store() -> Any:
     return get_typestore(Stores.ROS2_JAZZY)
 
 
+# --------------------------------------------------------------------------- CDR decoding
+#
+# Own code, where it measurably must be: rosbags' generated decoder (pure Python) took 9-14 ms
+# for a 1,000-point message of 7 joints on the 2-core development VM, and rclpy's C conversion
+# 10-17 ms holding the GIL; this one takes about 1 ms (bench/bench_trajectory.py) and gives
+# the same arrays (tested against rosbags and rclpy on random messages). The layout is plain
+# CDR (XCDR1) as in messages/joint_state.py: alignment counted from the byte after the
+# 4-byte encapsulation header, sequences a uint32 count, float64 data aligned to 8 only when
+# the sequence is not empty (as Fast CDR writes and rosbags reads it), strings a uint32 length
+# with the NUL. Every count is checked against the bytes that remain.
+
+_BAD_SEQUENCE = 1
+_BAD_END = 2
+
+
+@njit(cache=True)
+def _u32(buf: np.ndarray, pos: int, little: bool) -> int:
+    if little:
+        return (int(buf[pos]) | (int(buf[pos + 1]) << 8) | (int(buf[pos + 2]) << 16)
+                | (int(buf[pos + 3]) << 24))
+    return (int(buf[pos + 3]) | (int(buf[pos + 2]) << 8) | (int(buf[pos + 1]) << 16)
+            | (int(buf[pos]) << 24))
+
+
+@njit(cache=True)
+def _scan_points(buf: np.ndarray, pos: int, m: int, little: bool
+                 ) -> tuple[int, int, int, np.ndarray, np.ndarray, np.ndarray]:
+    """Walk ``m`` JointTrajectoryPoints from byte ``pos``: (error, point, end, counts (m, 4),
+    data offsets (m, 4), time_from_start (m, 2) as sec, nanosec)."""
+    size = buf.shape[0]
+    counts = np.zeros((m, 4), dtype=np.int64)
+    offs = np.zeros((m, 4), dtype=np.int64)
+    tfs = np.zeros((m, 2), dtype=np.int64)
+    for i in range(m):
+        for f in range(4):
+            pos = 4 + ((pos - 4 + 3) & ~3)
+            if pos + 4 > size:
+                return _BAD_END, i, pos, counts, offs, tfs
+            c = _u32(buf, pos, little)
+            pos += 4
+            if c:
+                pos = 4 + ((pos - 4 + 7) & ~7)
+            if c > (size - pos) // 8:
+                return _BAD_SEQUENCE, i, pos, counts, offs, tfs
+            counts[i, f] = c
+            offs[i, f] = pos
+            pos += 8 * c
+        pos = 4 + ((pos - 4 + 3) & ~3)
+        if pos + 8 > size:
+            return _BAD_END, i, pos, counts, offs, tfs
+        sec = _u32(buf, pos, little)
+        tfs[i, 0] = sec - (1 << 32) if sec >= (1 << 31) else sec      # int32
+        tfs[i, 1] = _u32(buf, pos + 4, little)
+        pos += 8
+    return 0, -1, pos, counts, offs, tfs
+
+
+def _strings(raw: bytes, pos: int, count: int, fmt: str, what: str) -> tuple[list[str], int]:
+    out = []
+    for i in range(count):
+        pos = 4 + ((pos - 4 + 3) & ~3)
+        if pos + 4 > len(raw):
+            raise FtcTrajectoryError(what, f"the message ends inside {what}[{i}]")
+        (n,) = struct.unpack_from(fmt + "I", raw, pos)
+        pos += 4
+        if n < 1 or n > len(raw) - pos or raw[pos + n - 1] != 0:
+            raise FtcTrajectoryError(what, f"{what}[{i}]: a string of {n} bytes does not fit "
+                                           f"or lacks its NUL")
+        out.append(raw[pos:pos + n - 1].decode("utf-8", errors="replace"))
+        pos += n
+    return out, pos
+
+
 def from_cdr(data: bytes | memoryview) -> TrajectoryCommand:
     """The command of serialized CDR bytes (encapsulation header included).
 
@@ -64,20 +140,51 @@ def from_cdr(data: bytes | memoryview) -> TrajectoryCommand:
     Raises
     ------
     FtcTrajectoryError
-        If the bytes are not a JointTrajectory.
+        If the bytes are not a JointTrajectory (truncated, a count larger than the bytes
+        left ...).
     """
-    store = _store()
     raw = bytes(data)
-    if len(raw) < 4 or raw[:2] not in (b"\x00\x00", b"\x00\x01"):
-        raise FtcTrajectoryError("message", f"not a CDR message ({len(raw)} bytes)")
-    msgdef = store.get_msgdef(MSGTYPE)
-    func = msgdef.deserialize_cdr_le if raw[1] else msgdef.deserialize_cdr_be
-    try:
-        msg, _pos = func(raw[4:], 0, msgdef.cls, store)
-    except Exception as exc:  # noqa: BLE001 - rosbags raises assorted errors on bad data
+    if len(raw) < 12 or raw[:2] not in (b"\x00\x00", b"\x00\x01"):
         raise FtcTrajectoryError("message", f"cannot decode a JointTrajectory from "
-                                            f"{len(raw)} bytes: {exc}") from None
-    return from_message(msg)
+                                            f"{len(raw)} bytes: not CDR")
+    little = raw[1] == 1
+    fmt = "<" if little else ">"
+    sec, nsec = struct.unpack_from(fmt + "iI", raw, 4)
+    frame, pos = _strings(raw, 12, 1, fmt, "header.frame_id")
+    pos = 4 + ((pos - 4 + 3) & ~3)
+    if pos + 4 > len(raw):
+        raise FtcTrajectoryError("joint_names", "the message ends before joint_names")
+    (n_names,) = struct.unpack_from(fmt + "I", raw, pos)
+    if n_names > (len(raw) - pos) // 5:
+        raise FtcTrajectoryError("joint_names", f"{n_names} names cannot fit in "
+                                                f"{len(raw)} bytes")
+    names, pos = _strings(raw, pos + 4, n_names, fmt, "joint_names")
+    pos = 4 + ((pos - 4 + 3) & ~3)
+    if pos + 4 > len(raw):
+        raise FtcTrajectoryError("points", "the message ends before points")
+    (m,) = struct.unpack_from(fmt + "I", raw, pos)
+    if m > (len(raw) - pos - 4) // 24:  # a point: 4 counts and a time, 24 bytes at least
+        raise FtcTrajectoryError("points", f"{m} points cannot fit in {len(raw)} bytes")
+    buf = np.frombuffer(raw, dtype=np.uint8)
+    err, at, _end, counts, offs, tfs = _scan_points(buf, pos + 4, int(m), little)
+    if err:
+        raise FtcTrajectoryError(f"points[{at}]", "truncated: a sequence longer than the "
+                                                  "bytes left, or the message ends inside "
+                                                  "the point")
+    view = np.frombuffer(raw, dtype=fmt + "f8", offset=4, count=(len(raw) - 4) // 8)
+    if not little:
+        view = view.astype(np.float64)
+    start = (offs - 4) // 8
+    stop = start + counts
+    c, st, sp = counts.tolist(), start.tolist(), stop.tolist()
+    ns = (tfs[:, 0] * NS + tfs[:, 1]).tolist()
+    points = tuple(
+        TrajectoryPoint(view[st[i][0]:sp[i][0]] if c[i][0] else _EMPTY,
+                        view[st[i][1]:sp[i][1]] if c[i][1] else _EMPTY,
+                        view[st[i][2]:sp[i][2]] if c[i][2] else _EMPTY,
+                        view[st[i][3]:sp[i][3]] if c[i][3] else _EMPTY, ns[i])
+        for i in range(int(m)))
+    return TrajectoryCommand(tuple(names), points, int(sec) * NS + int(nsec))
 
 
 def to_cdr(cmd: TrajectoryCommand, frame_id: str = "") -> bytes:

@@ -50,7 +50,7 @@ from ftc_control.messages.joint_state import (JointSelector, JointStateEncoder, 
                                            encode_float64_multi_array)
 from ftc_control.messages.joint_trajectory import from_cdr, to_cdr
 from ftc_control.nodes.runtime import STOP_DEADLINE, run_node
-from ftc_control.nodes.trajectory_worker import SWITCH_INTERVAL, TrajectoryPreparer
+from ftc_control.nodes.trajectory_worker import TrajectoryPreparer
 
 PAIR_BUFFER = 32
 #: ``~/joint_trajectory``: reliable and volatile, as joint_trajectory_controller subscribes.
@@ -116,7 +116,6 @@ class FtcControllerNode(Node):
         self.pending: list[TrajectoryCommand] = []
         self.preparer: TrajectoryPreparer | None = None
         if self.law.follows and p["timing_mode"] == "realtime":
-            sys.setswitchinterval(SWITCH_INTERVAL)
             self.preparer = TrajectoryPreparer(int(round(1e9 * self.period)), self._refused)
         qos = loop_input_qos(p["timing_mode"])
         # kernels first: on a fresh checkout numba compiles them for seconds, and a node that
@@ -184,8 +183,9 @@ class FtcControllerNode(Node):
                                          "reference_type is 'sine' (set reference_type: "
                                          "trajectory to follow trajectories)")
             return
-        if self.preparer is not None and self.follower.trajectory is not None:
-            self.preparer.submit(data)           # realtime: prepared off the control path
+        if (self.preparer is not None and self.follower.trajectory is not None
+                and self.last_stamp is not None):
+            self.preparer.submit(data, self.last_stamp)   # realtime: off the control path
             return
         try:
             cmd = from_cdr(data)
@@ -194,16 +194,19 @@ class FtcControllerNode(Node):
             return
         self.pending.append(cmd)                 # taken in at the next sample
 
-    def _refused(self, cmd: TrajectoryCommand | None, exc: FtcTrajectoryError) -> None:
-        what = "a JointTrajectory" if cmd is None else f"a trajectory ({cmd.describe()})"
+    def _refused(self, cmd: TrajectoryCommand | str | None, exc: FtcTrajectoryError) -> None:
+        described = cmd.describe() if isinstance(cmd, TrajectoryCommand) else cmd
+        what = "a JointTrajectory" if described is None else f"a trajectory ({described})"
         self.get_logger().error(f"refused {what}: {exc}; the motion goes on unchanged")
 
-    def _accepted(self, stamp: int, cmd: TrajectoryCommand, traj: Any, how: str = "") -> None:
+    def _accepted(self, stamp: int, cmd: TrajectoryCommand | str, traj: Any, how: str = ""
+                  ) -> None:
         due = traj.waypoint_ns
         span = (f", points due {due[0] * 1e-9:.9g} .. {due[-1] * 1e-9:.9g} s" if due.size
                 else ", stopping")
         notes = "".join(f"; {n}" for n in traj.notes)
-        self.get_logger().info(f"accepted a trajectory ({cmd.describe()}) at "
+        described = cmd.describe() if isinstance(cmd, TrajectoryCommand) else cmd
+        self.get_logger().info(f"accepted a trajectory ({described}) at "
                                f"{stamp * 1e-9:.9g} s: follows it from "
                                f"{traj.splice_ns * 1e-9:.9g} s{span}{how}{notes}")
 
@@ -264,13 +267,13 @@ class FtcControllerNode(Node):
         if self.preparer is not None:
             prep = self.preparer.take()
             if prep is not None:
-                ok = (prep.base is self.follower.trajectory
+                ok = (prep.base == self.preparer.version
                       and (answered is None or answered <= prep.trajectory.splice_ns))
+                self.preparer.answer(prep, ok, answered if answered is not None else stamp)
                 if ok:
                     self.follower = FollowerState(prep.trajectory, 0, True)
-                    self._accepted(stamp, prep.command, prep.trajectory,
+                    self._accepted(stamp, prep.described, prep.trajectory,
                                    f" (prepared in {1e3 * prep.seconds:.2f} ms)")
-                prep.done(ok)
         commands, self.pending = self.pending, []
         step = follow(self.follower, stamp, q, commands, self.law.trajectory)
         self.follower = step.state

@@ -151,7 +151,7 @@ def _runs(reader: BagReader, path: str | Path, labels: dict[str, str] | None
         tau[:-1] = applied[1:]
         tau[-1] = _field(tau_cmd, stamps[-1:], "effort", n)[0] if tau_cmd else applied[-1]
         tau = np.where(np.isfinite(tau), tau, 0.0)
-        wt, wq = _waypoints(reader, prefix, stamps, joints)
+        wt, wq = _waypoints(reader, prefix, stamps, joints, qd, vd)
         runs.append(RunData(stamps * 1e-9, q, v, qd, vd, p2, tau, joints, label, str(path),
                             waypoint_t=wt, waypoints=wq))
         lat = latency_of(reader, prefix)
@@ -214,15 +214,18 @@ def trajectory_commands(reader: BagReader, topic: str
     return out
 
 
-def _waypoints(reader: BagReader, prefix: str, stamps: np.ndarray, joints: list[str]
+def _waypoints(reader: BagReader, prefix: str, stamps: np.ndarray, joints: list[str],
+               qd: np.ndarray | None = None, vd: np.ndarray | None = None
                ) -> tuple[np.ndarray, np.ndarray]:
     """Waypoint times (s) and positions of the run's recorded trajectory commands.
 
     A command is taken to start at its stamp, or (stamp 0) at the first sample after its
     arrival; its points due from then on are kept, and a later command drops the earlier
-    points due after its own start (as the controller replaces them). A refused command
-    cannot be told from the bag: its points show as waypoints the reference does not pass
-    (the report's ``q_d - waypoint`` column).
+    points due after its own start (as the controller replaces them). The bag does not say
+    which commands the controller refused; with the recorded reference (``qd``, ``vd``) a
+    command whose first point due inside the run the reference does not pass (within the
+    distance its velocity covers to the nearest sample, plus 1e-6 rad) is taken as refused
+    and left out.
     """
     topic = prefix + TRAJ
     n = len(joints)
@@ -247,6 +250,9 @@ def _waypoints(reader: BagReader, prefix: str, stamps: np.ndarray, joints: list[
                 q[:, index[name]] = [p.positions[c] if len(p.positions) > c else np.nan
                                      for p in cmd.points]
         keep = due >= splice
+        if qd is not None and vd is not None and not _passes(stamps, qd, vd, due[keep],
+                                                             q[keep]):
+            continue
         for i, t in enumerate(times):
             times[i], pos[i] = t[t <= splice], pos[i][t <= splice]
         times.append(due[keep])
@@ -254,3 +260,17 @@ def _waypoints(reader: BagReader, prefix: str, stamps: np.ndarray, joints: list[
     if not times:
         return np.zeros(0), np.zeros((0, n))
     return np.concatenate(times) * 1e-9, np.concatenate(pos)
+
+
+def _passes(stamps: np.ndarray, qd: np.ndarray, vd: np.ndarray, due: np.ndarray,
+            q: np.ndarray) -> bool:
+    """Whether the recorded reference passes the first of these points due inside the run
+    (True when none is)."""
+    inside = np.flatnonzero((due >= stamps[0]) & (due <= stamps[-1]))
+    if inside.size == 0:
+        return True
+    i = int(inside[0])
+    k = int(np.argmin(np.abs(stamps - due[i])))
+    named = np.isfinite(q[i])
+    slack = np.abs(vd[k]) * abs(int(stamps[k]) - int(due[i])) * 1e-9 + 1e-6
+    return bool(np.all(np.abs(qd[k] - q[i])[named] <= slack[named]))

@@ -95,9 +95,11 @@ STOP_PEAK = 1.5
 # --------------------------------------------------------------------------- commands
 
 
-@dataclass(frozen=True, eq=False)
-class TrajectoryPoint:
+class TrajectoryPoint(NamedTuple):
     """One trajectory_msgs/JointTrajectoryPoint as arrays (any length: checked on accept).
+
+    A named tuple: a decoder makes a thousand of them per message (a frozen dataclass costs
+    five times as much to build).
 
     Parameters
     ----------

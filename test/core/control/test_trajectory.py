@@ -330,8 +330,8 @@ def test_joints_in_any_order() -> None:
     pts = [pt([0.1, 0.2, 0.3], S, [0.0, 0.1, 0.0]), pt([0.3, -0.2, 0.0], 2 * S)]
     a = accept(HOLD0, cmd(pts), 0, unlimited())
     order = [2, 0, 1]
-    swapped = [replace(p, positions=p.positions[order],
-                       velocities=p.velocities[order] if p.velocities.size else p.velocities)
+    swapped = [p._replace(positions=p.positions[order],
+                          velocities=p.velocities[order] if p.velocities.size else p.velocities)
                for p in pts]
     b = accept(HOLD0, cmd(swapped, names=[J[i] for i in order]), 0, unlimited())
     np.testing.assert_array_equal(a.coeffs, b.coeffs)
@@ -394,7 +394,7 @@ REFUSED = [
      "points[0].accelerations[0]", "finite"),
     ("nan effort", cmd([pt([0.1, 0.2, 0.3], S, e=[0.0, math.nan, 0.0])]), 0,
      "points[0].effort[1]", "finite"),
-    ("equal times", cmd([GOOD[0], replace(GOOD[1], time_from_start_ns=S)]), 0,
+    ("equal times", cmd([GOOD[0], GOOD[1]._replace(time_from_start_ns=S)]), 0,
      "points[1].time_from_start", "not after"),
     ("decreasing times", cmd([GOOD[1], GOOD[0]]), 0, "points[1].time_from_start",
      "not after"),
