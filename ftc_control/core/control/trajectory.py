@@ -266,7 +266,7 @@ def _sample_kernel(breaks: np.ndarray, coeffs: np.ndarray, end: np.ndarray, stam
     else:
         i = hint if 0 <= hint < m else 0
         if stamp < breaks[i] or (i + 8 < m and stamp >= breaks[i + 8]):
-            i = np.searchsorted(breaks, stamp, side="right") - 1   # far from the hint
+            i = int(np.searchsorted(breaks, stamp, side="right")) - 1   # far from the hint
         while stamp >= breaks[i + 1]:
             i += 1
         tau = (stamp - breaks[i]) * 1e-9
@@ -455,9 +455,9 @@ def _dense(cmd: TrajectoryCommand) -> _Points:
     fields = ("positions", "velocities", "accelerations", "effort")
     arrays = {f: [getattr(pt, f) for pt in pts] for f in fields}
     sizes = {f: np.fromiter(map(len, arrays[f]), dtype=np.int64, count=m) for f in fields}
-    bad = np.flatnonzero(sizes["positions"] != k)
-    if bad.size:
-        i = int(bad[0])
+    bad_rows = np.flatnonzero(sizes["positions"] != k)
+    if bad_rows.size:
+        i = int(bad_rows[0])
         raise FtcTrajectoryError(f"points[{i}].positions",
                                  f"expected {k} values (one per joint_names), got "
                                  f"{sizes['positions'][i]}")
@@ -500,9 +500,9 @@ def _dense(cmd: TrajectoryCommand) -> _Points:
         e[has_e] = np.array([arrays["effort"][i] for i in np.flatnonzero(has_e)], float)
         checks.append(("effort", e))
     for name, arr in checks:
-        bad = np.argwhere(~np.isfinite(arr))
-        if bad.size:
-            i, j = (int(x) for x in bad[0])
+        where = np.argwhere(~np.isfinite(arr))
+        if where.size:
+            i, j = (int(x) for x in where[0])
             raise FtcTrajectoryError(f"points[{i}].{name}[{j}]",
                                      f"joint {cmd.joint_names[j]}: expected a finite number, "
                                      f"got {arr[i, j]!r}")
