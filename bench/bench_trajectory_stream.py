@@ -12,7 +12,8 @@ set-ups, interleaved run by run so that a change in the machine's load hits both
     the acceptance the issue bounds at 20 ms), each replacing the last from now on, as a
     planner or a teleoperation node streams them. The controller prepares each in its worker
     process and swaps it in at a period boundary (nodes/trajectory_worker.py); the run also
-    reports how many it took in and their preparation times (from its log). The messages are
+    reports how many it took in and the preparation times it logged (one line per 2 s at
+    most in realtime, from its log). The messages are
     encoded before the run, so that the streamer itself loads neither set-up.
 
 The claim: late periods with the stream are no more than without it.
@@ -146,7 +147,10 @@ def run_once(params: Path, duration: float, logdir: Path, stream: bool, points: 
     refused = clog.count("refused")
     if refused:
         print(f"warning: the controller refused {refused} trajectories", file=sys.stderr)
-    return tuple(float(x) for x in m.groups()), prepared, clog.count("accepted a trajectory")
+    # realtime logs one acceptance line per 2 s at most, with the count of the others
+    taken = clog.count("accepted a trajectory") + sum(
+        int(x) for x in re.findall(r"\(([0-9]+) more accepted since", clog))
+    return tuple(float(x) for x in m.groups()), prepared, taken
 
 
 def main() -> int:

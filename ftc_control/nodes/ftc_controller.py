@@ -25,8 +25,10 @@ error in the log. Warnings and errors about input are throttled (one per kind ev
 """
 from __future__ import annotations
 
+import math
 import sys
-from collections import OrderedDict
+import time
+from collections import OrderedDict, deque
 from typing import Any, Sequence
 
 import numpy as np
@@ -53,6 +55,8 @@ from ftc_control.nodes.runtime import STOP_DEADLINE, run_node
 from ftc_control.nodes.trajectory_worker import TrajectoryPreparer
 
 PAIR_BUFFER = 32
+#: Realtime: at most one "accepted a trajectory" line per this many seconds (refusals: each).
+ACCEPT_LOG_PERIOD = 2.0
 #: ``~/joint_trajectory``: reliable and volatile, as joint_trajectory_controller subscribes.
 TRAJECTORY_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
                             reliability=ReliabilityPolicy.RELIABLE,
@@ -114,6 +118,11 @@ class FtcControllerNode(Node):
         # (lockstep, or before the first sample), the realtime worker
         self.follower = FollowerState()
         self.pending: list[TrajectoryCommand] = []
+        # log lines about trajectories, written after the period's torque (and by a timer
+        # when no measurements come); the worker's reader thread adds to it too
+        self._later: deque[tuple[Any, str]] = deque()
+        self._accept_log_next = -math.inf
+        self._accepts_held = 0
         self.preparer: TrajectoryPreparer | None = None
         if self.law.follows and p["timing_mode"] == "realtime":
             self.preparer = TrajectoryPreparer(int(round(1e9 * self.period)), self._refused)
@@ -134,6 +143,7 @@ class FtcControllerNode(Node):
         # 10-17 ms; it is decoded where it costs no control period (see _on_trajectory)
         self.create_subscription(JointTrajectory, "~/joint_trajectory", self._on_trajectory,
                                  TRAJECTORY_QOS, raw=True)
+        self.create_timer(0.2, lambda: self._later and self._flush_log())
         self.get_logger().info(
             f"ftc_controller: law {p['law']}, velocity {p['velocity_source']}, joints "
             f"{self.joints}, {p['timing_mode']}, reference {p['reference_type']}")
@@ -197,7 +207,8 @@ class FtcControllerNode(Node):
     def _refused(self, cmd: TrajectoryCommand | str | None, exc: FtcTrajectoryError) -> None:
         described = cmd.describe() if isinstance(cmd, TrajectoryCommand) else cmd
         what = "a JointTrajectory" if described is None else f"a trajectory ({described})"
-        self.get_logger().error(f"refused {what}: {exc}; the motion goes on unchanged")
+        self._later.append((self.get_logger().error,
+                            f"refused {what}: {exc}; the motion goes on unchanged"))
 
     def _accepted(self, stamp: int, cmd: TrajectoryCommand | str, traj: Any, how: str = ""
                   ) -> None:
@@ -206,9 +217,28 @@ class FtcControllerNode(Node):
                 else ", stopping")
         notes = "".join(f"; {n}" for n in traj.notes)
         described = cmd.describe() if isinstance(cmd, TrajectoryCommand) else cmd
-        self.get_logger().info(f"accepted a trajectory ({described}) at "
-                               f"{stamp * 1e-9:.9g} s: follows it from "
-                               f"{traj.splice_ns * 1e-9:.9g} s{span}{how}{notes}")
+        if self.preparer is not None:
+            # realtime: one line every ACCEPT_LOG_PERIOD at most, counting the others (a
+            # stream of trajectories would otherwise cost a log call per command)
+            now = time.monotonic()
+            if now < self._accept_log_next:
+                self._accepts_held += 1
+                return
+            if self._accepts_held:
+                notes += (f" ({self._accepts_held} more accepted since the last line like "
+                          f"this)")
+            self._accepts_held = 0
+            self._accept_log_next = now + ACCEPT_LOG_PERIOD
+        self._later.append((self.get_logger().info,
+                            f"accepted a trajectory ({described}) at {stamp * 1e-9:.9g} s: "
+                            f"follows it from {traj.splice_ns * 1e-9:.9g} s{span}{how}{notes}"))
+
+    def _flush_log(self) -> None:
+        """Write the trajectory log lines (after the period's torque: an rclpy log call costs
+        0.1-0.3 ms here, which at 1 kHz would make a period late)."""
+        while self._later:
+            log, text = self._later.popleft()
+            log(text)
 
     def _log_outcomes(self, stamp: int, outcomes: tuple[Outcome, ...]) -> None:
         for out in outcomes:
@@ -259,6 +289,8 @@ class FtcControllerNode(Node):
                                         f"v = {v.tolist()}): publishing zero torque", error=True)
         self._publish_torque(stamp, tau)      # first: the plant waits for it
         self.pub_ref.publish(self.encoder.encode(stamp, qd, vd))
+        if self._later:
+            self._flush_log()
 
     def _trajectory_reference(self, stamp: int, answered: int | None, q: np.ndarray
                               ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
