@@ -141,9 +141,20 @@ def from_cdr(data: bytes | memoryview) -> TrajectoryCommand:
     ------
     FtcTrajectoryError
         If the bytes are not a JointTrajectory (truncated, a count larger than the bytes
-        left ...).
+        left ...): "cannot decode ...", naming the field where decoding stopped.
     """
     raw = bytes(data)
+    try:
+        return _decode(raw)
+    except FtcTrajectoryError as exc:
+        text = str(exc)[len(exc.field) + 2:]
+        if text.startswith("cannot decode"):
+            raise
+        raise FtcTrajectoryError(exc.field, f"cannot decode a JointTrajectory of {len(raw)} "
+                                            f"bytes: {text}") from None
+
+
+def _decode(raw: bytes) -> TrajectoryCommand:
     if len(raw) < 12 or raw[:2] not in (b"\x00\x00", b"\x00\x01"):
         raise FtcTrajectoryError("message", f"cannot decode a JointTrajectory from "
                                             f"{len(raw)} bytes: not CDR")

@@ -120,7 +120,7 @@ class FtcControllerNode(Node):
         self.pending: list[TrajectoryCommand] = []
         # log lines about trajectories, written after the period's torque (and by a timer
         # when no measurements come); the worker's reader thread adds to it too
-        self._later: deque[tuple[Any, str]] = deque()
+        self._later: deque[tuple[bool, str]] = deque()   # (an error?, the line)
         self._accept_log_next = -math.inf
         self._accepts_held = 0
         self.preparer: TrajectoryPreparer | None = None
@@ -207,8 +207,7 @@ class FtcControllerNode(Node):
     def _refused(self, cmd: TrajectoryCommand | str | None, exc: FtcTrajectoryError) -> None:
         described = cmd.describe() if isinstance(cmd, TrajectoryCommand) else cmd
         what = "a JointTrajectory" if described is None else f"a trajectory ({described})"
-        self._later.append((self.get_logger().error,
-                            f"refused {what}: {exc}; the motion goes on unchanged"))
+        self._later.append((True, f"refused {what}: {exc}; the motion goes on unchanged"))
 
     def _accepted(self, stamp: int, cmd: TrajectoryCommand | str, traj: Any, how: str = ""
                   ) -> None:
@@ -229,16 +228,21 @@ class FtcControllerNode(Node):
                           f"this)")
             self._accepts_held = 0
             self._accept_log_next = now + ACCEPT_LOG_PERIOD
-        self._later.append((self.get_logger().info,
+        self._later.append((False,
                             f"accepted a trajectory ({described}) at {stamp * 1e-9:.9g} s: "
                             f"follows it from {traj.splice_ns * 1e-9:.9g} s{span}{how}{notes}"))
 
     def _flush_log(self) -> None:
         """Write the trajectory log lines (after the period's torque: an rclpy log call costs
         0.1-0.3 ms here, which at 1 kHz would make a period late)."""
+        log = self.get_logger()
         while self._later:
-            log, text = self._later.popleft()
-            log(text)
+            error, text = self._later.popleft()
+            # two call sites: rclpy's logger refuses one call site with two severities
+            if error:
+                log.error(text)
+            else:
+                log.info(text)
 
     def _log_outcomes(self, stamp: int, outcomes: tuple[Outcome, ...]) -> None:
         for out in outcomes:
