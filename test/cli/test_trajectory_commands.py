@@ -33,16 +33,7 @@ def _ftc(args: list[str], env: dict | None = None, timeout: float = 600
                           capture_output=True, text=True, timeout=timeout)
 
 
-def sine_file(path: Path, duration: float, rate: float = 50.0) -> Path:
-    """sin(2πt) on both joints, positions, velocities and accelerations every 1/rate s."""
-    points = []
-    for k in range(int(round(duration * rate)) + 1):
-        t = k / rate
-        s, c = math.sin(W * t), math.cos(W * t)
-        points.append({"positions": [s, s], "velocities": [W * c, W * c],
-                       "accelerations": [-W * W * s, -W * W * s], "time_from_start": t})
-    path.write_text(yaml.safe_dump({"joint_names": ["joint1", "joint2"], "points": points}))
-    return path
+from ftc_testing.trajectories import sine_trajectory_file as sine_file  # noqa: E402
 
 
 def test_the_papers_sine_as_a_trajectory_tracks_as_the_built_in_sine(tmp_path: Path) -> None:
