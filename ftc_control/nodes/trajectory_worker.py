@@ -20,11 +20,15 @@ control callback only swaps the prepared trajectory in at a period boundary:
 Why a process and not a thread: a worker thread shares the interpreter lock with the control
 callback. With the node's threads under SCHED_FIFO (``realtime_priority``) and the worker
 under normal scheduling, a worker preempted while it holds the lock stalls the control
-callback (priority inversion): streaming 1,000-point trajectories at 10 Hz made 54 % of the
-periods late against 4 % without on the 2-core VM, with a thread. The process runs at nice 19
-under normal scheduling: the control processes always go first, it gets the CPU they leave.
-The main process's two helper threads only block in pipe reads and writes (which release the
-lock) and (un)pickle a message.
+callback (priority inversion). A first version with a thread made 54 % of the periods late
+against 4 % without, streaming 1,000-point trajectories at 10 Hz, in one run on the loaded
+2-core VM; that version also wrote a log line inside the callback for every command (an rclpy
+log call costs 0.1-0.3 ms), and the two causes were not measured apart. With the process and
+the log lines written after the torque, bench/bench_trajectory_stream.py measured 0.18 % late
+periods with the stream against 0.34 % without (medians of 4 runs each). The process runs at
+nice 19 under normal scheduling: the control processes always go first. The main process's
+two helper threads only block in pipe reads and writes (which release the lock) and
+(un)pickle a message.
 
 The worker keeps its own copy of the trajectory being followed: the node sends it whenever it
 changes other than by a swap (the hold at the first sample, a reset), and tells it which
