@@ -4,7 +4,8 @@ Sub-commands: ``demo`` (the live ROS graph), ``sim`` (the same scenario offline)
 (figures and metrics from a bag), ``observe`` (the velocity observer over a recorded log),
 ``tune`` (gains from the paper's conditions), ``montecarlo`` (robustness over drawn plants),
 ``tune-observer`` (observer gains from a log's positions), ``identify`` (a model from a
-log with torques) and ``bag info``. Each sub-command lives in its own module with ``register(subparsers)``; modules
+log with torques), ``send-trajectory`` (a trajectory to a running controller) and ``bag
+info``. Each sub-command lives in its own module with ``register(subparsers)``; modules
 are imported lazily so that ``ftc --help`` is fast and ``ftc sim`` needs no ROS.
 """
 from __future__ import annotations
@@ -31,6 +32,7 @@ _COMMANDS = (
     ("montecarlo", "ftc_control.cli.montecarlo"),
     ("tune-observer", "ftc_control.cli.tune_observer"),
     ("identify", "ftc_control.cli.identify"),
+    ("send-trajectory", "ftc_control.cli.send_trajectory"),
 )
 
 

@@ -13,7 +13,7 @@ import numpy as np
 from ftc_control.cli.progress import Progress
 from ftc_control.core.simulation.scenario import ScenarioFile, load_scenario_with
 from ftc_control.core.simulation.closed_loop import SimResult, simulate
-from ftc_control.errors import FtcBagError
+from ftc_control.errors import FtcBagError, FtcError
 from ftc_control.processes import Forked
 
 #: Topics of CONTRACT.md and their types.
@@ -28,6 +28,9 @@ TOPICS = {
 #: The order in which the live graph publishes a sample's messages.
 SAMPLE_ORDER = ("/clock", "/joint_states", "/plant/ground_truth", "/velocity_observer/joint_states",
                 "/ftc_controller/reference", "/ftc_controller/torque")
+#: The trajectory commands, written when the run followed some.
+TRAJECTORY_TOPIC = "/ftc_controller/joint_trajectory"
+TRAJECTORY_TYPE = "trajectory_msgs/msg/JointTrajectory"
 
 
 def register(sub: Any) -> None:
@@ -40,7 +43,9 @@ def register(sub: Any) -> None:
                     "OUTPUT/metrics.json, OUTPUT/report.md and PNG figures.",
         epilog="example: ftc sim --params config/oftc1.yaml --duration 5 --output runs/oftc1\n"
                "         ftc sim --params config/oftc1.yaml --set rate_hz=10000.0 "
-               "--output runs/oftc1_10k",
+               "--output runs/oftc1_10k\n"
+               "         ftc sim --params config/panda_trajectory.yaml --trajectory "
+               "config/panda_waypoints.yaml --duration 8 --output runs/panda_traj",
         formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--params", required=True, metavar="FILE",
                    help="ROS 2 params file of the scenario (e.g. config/oftc1.yaml)")
@@ -51,6 +56,15 @@ def register(sub: Any) -> None:
     p.add_argument("--set", action="append", default=[], metavar="[NODE:]NAME=VALUE",
                    help="override a parameter, e.g. --set rate_hz=10000.0 or "
                         "--set ftc_controller:switching=sat (repeatable)")
+    p.add_argument("--trajectory", metavar="TRAJ",
+                   help="follow a trajectory instead of the file's reference (sets "
+                        "reference_type: trajectory): a trajectory file (YAML with the fields "
+                        "of trajectory_msgs/JointTrajectory, times in seconds; it arrives "
+                        "before the first sample) or a bag with JointTrajectory messages (each "
+                        "taken in after the sample during which it was recorded, as the live "
+                        "controller does); docs/trajectories.md")
+    p.add_argument("--trajectory-topic", metavar="TOPIC",
+                   help="with a bag: its JointTrajectory topic (default: the only one)")
     p.add_argument("--no-bag", action="store_true", help="skip writing the bag")
     p.add_argument("--no-sensitivity", action="store_true",
                    help="skip the report's offline studies (other control rate, boundary "
@@ -96,11 +110,28 @@ def write_sim_bag(result: SimResult, scenario: ScenarioFile, path: Path) -> int:
         "/ftc_controller/torque": BatchEncoder(joints, ("effort",))
         .encode_rows(stamps, effort=command),
     }
+    # a command taken in at sample k came after sample k - 1: written before sample k's
+    # /clock (and at its log time), so that a bag reader maps it to the previous sample's
+    # time (ftc_control.report.from_bag.trajectory_commands)
+    commands: dict[int, list[bytes]] = {}
+    if result.commands:
+        from ftc_control.messages.joint_trajectory import to_cdr
+        for stamp, cmd in result.commands:
+            k = int(np.searchsorted(stamps, int(stamp)))
+            commands.setdefault(k, []).append(to_cdr(cmd))
     try:
         with BagWriter(path, chunk_duration_s=None) as bag:
             for topic, msgtype in TOPICS.items():
                 bag.add_topic(topic, msgtype)
-            bag.write_rows(SAMPLE_ORDER, stamps, [rows[t] for t in SAMPLE_ORDER])
+            if commands:
+                bag.add_topic(TRAJECTORY_TOPIC, TRAJECTORY_TYPE)
+            done = 0
+            for k in sorted(commands) + [stamps.shape[0]]:
+                bag.write_rows(SAMPLE_ORDER, stamps[done:k],
+                               [rows[t][done:k] for t in SAMPLE_ORDER])
+                for data in commands.get(k, ()):
+                    bag.write(TRAJECTORY_TOPIC, int(stamps[k]), data)
+                done = k
             return bag.message_count
     except BaseException:
         shutil.rmtree(path, ignore_errors=True)  # no half-written bag
@@ -124,23 +155,42 @@ def run(args: argparse.Namespace) -> int:
 
     stages = Stages()
     with stages.stage("set-up"):
-        scenario = load_scenario_with(args.params, args.set)
+        events = []
+        overrides = list(args.set)
+        if args.trajectory:
+            from ftc_control.cli.trajectory_input import load_events
+            events = load_events(args.trajectory, args.trajectory_topic)
+            overrides = ["ftc_controller:reference_type=trajectory"] + overrides
+        elif args.trajectory_topic:
+            raise FtcError("--trajectory-topic needs --trajectory")
+        scenario = load_scenario_with(args.params, overrides)
         out = Path(args.output)
         bag_dir = out / "bag"
         if bag_dir.exists() and not args.no_bag:
             raise FtcBagError(f"{bag_dir} exists already: choose another --output (nothing "
                               f"was overwritten)")
         out.mkdir(parents=True, exist_ok=True)
-    params = None if args.no_sensitivity else {scenario.name: scenario}
+    # the offline studies re-run the scenario's own reference: not for a trajectory run
+    params = None if (args.no_sensitivity or args.trajectory) else {scenario.name: scenario}
     running = None
     if params:
         running = ST.start(ST.plan(params, STUDY_DURATION), workers=_workers(),
                            main=[(scenario, args.duration)])
+
+    def outcome(stamp: int, cmd: Any, refusal: str | None) -> None:
+        if refusal is not None:     # what the node logs
+            print(f"ftc sim: at {stamp * 1e-9:.6g} s: refused a trajectory "
+                  f"({cmd.describe()}): {refusal}; the motion goes on unchanged",
+                  file=sys.stderr)
+        elif not args.quiet:
+            print(f"ftc sim: at {stamp * 1e-9:.6g} s: accepted a trajectory "
+                  f"({cmd.describe()})", file=sys.stderr)
     writer = None
     try:
         progress = Progress(f"ftc sim {scenario.name}", enabled=not args.quiet)
         with stages.stage("closed loop"):
-            result = simulate(scenario, args.duration, progress=progress)
+            result = simulate(scenario, args.duration, progress=progress, trajectories=events,
+                              on_outcome=outcome)
         if not args.no_bag:
             writer = Forked(f"writing the bag {bag_dir}", write_sim_bag, result, scenario,
                             bag_dir)
