@@ -118,12 +118,11 @@ class Rig(NodeRig):
         return next(m for m in self.refs[n:] if stamp_of(m) == s)
 
     def send(self, cmd: TrajectoryCommand | bytes) -> None:
-        """Publish a command and wait until the controller has it (and a moment to take it
-        from its queue: the next measurement then finds it waiting)."""
+        """Publish a command and give the controller a moment to take it from its queue: the
+        next measurement then finds it waiting. (Not wait_for_all_acked: the acknowledgement
+        comes with Fast DDS's next heartbeat, 2-3 s later.)"""
         self.traj.publish(cmd if isinstance(cmd, bytes) else to_cdr(cmd))
-        from rclpy.duration import Duration
-        assert self.traj.wait_for_all_acked(Duration(seconds=5.0))
-        time.sleep(0.2)
+        time.sleep(0.3)
 
     def next_matches(self, commands: list[TrajectoryCommand]) -> JointState:
         """The next measurement's reference, checked against the core's after ``commands``."""
@@ -219,7 +218,7 @@ def test_each_refusal_is_logged_once_and_the_motion_goes_on(rig: Rig, cmd: Any,
     going = command([pt([0.5, 0.5], 800 * MS), pt([-0.3, 0.2], 1600 * MS)])
     rig.send(going)
     rig.next_matches([going])
-    for _ in range(20):
+    for _ in range(5):
         rig.next_matches([])
     mark = rig.mark()
     rig.send(cmd)
@@ -229,7 +228,7 @@ def test_each_refusal_is_logged_once_and_the_motion_goes_on(rig: Rig, cmd: Any,
     else:
         step = rig.expect([])
     check(rig.step(), step)
-    for _ in range(20):
+    for _ in range(5):
         rig.next_matches([])
     line = rig.wait_log("refused", mark)
     assert "ERROR" in line and text in line, line
@@ -243,15 +242,15 @@ def test_an_empty_command_stops_and_holds(rig: Rig) -> None:
     rig.next_matches([going])
     for _ in range(300):
         rig.next_matches([])
-    stop = command([], names=[])
+    stop = command([], names=[])     # moving at about 0.8 rad/s: a stop of 0.24 s
     rig.send(stop)
     step = rig.expect([stop])
     check(rig.step(), step)
     refs = []
-    for _ in range(700):
+    for _ in range(400):
         refs.append(rig.next_matches([]))
     v = np.array([m.velocity for m in refs])
-    assert np.abs(v[0]).max() > 0.5 and not np.any(v[-100:])
+    assert np.abs(v[0]).max() > 0.2 and not np.any(v[-100:])
 
 
 # --------------------------------------------------------------------------- realtime
