@@ -259,7 +259,7 @@ def serve(period_ns: int, inp: IO[bytes], out: IO[bytes]) -> int:
         start = time.perf_counter()
         try:
             assert base is not None and config is not None
-            traj = accept(base, cmd, last + lead(), config, started=True)
+            traj = accept(base, cmd, last + lead(), config, started=True, keep_from_ns=last)
         except FtcTrajectoryError as exc:
             _write_frame(out, ("refused", seq, cmd.describe(), exc.field,
                                str(exc)[len(exc.field) + 2:]))

@@ -679,7 +679,8 @@ def _prefix(current: Trajectory, now: int, splice: int
 
 
 def accept(current: Trajectory, command: TrajectoryCommand, now_ns: int,
-           config: TrajectoryConfig, *, started: bool = True) -> Trajectory:
+           config: TrajectoryConfig, *, started: bool = True,
+           keep_from_ns: int | None = None) -> Trajectory:
     """Splice ``command`` into ``current`` at ``now_ns``: the new reference.
 
     Parameters
@@ -693,6 +694,10 @@ def accept(current: Trajectory, command: TrajectoryCommand, now_ns: int,
     started : bool
         Whether a reference sample has been published (False before the first one: a first
         point due now then defines where the reference begins).
+    keep_from_ns : int, optional
+        The earliest stamp the result may still be sampled at (default ``now_ns``): the
+        current trajectory is kept from there to the splice. A caller that accepts ahead of
+        time (now = a predicted stamp, the realtime worker) passes the last answered stamp.
 
     Returns
     -------
@@ -778,7 +783,8 @@ def accept(current: Trajectory, command: TrajectoryCommand, now_ns: int,
     if direct:
         pre_b, pre_c = np.array([t_abs[0]], dtype=np.int64), np.zeros((0, n, 6))
     else:
-        pre_b, pre_c = _prefix(current, now, splice)
+        kept_from = now if keep_from_ns is None else min(now, int(keep_from_ns))
+        pre_b, pre_c = _prefix(current, kept_from, splice)
     first_new = pre_c.shape[0]
     lo, hi, vm = config.lower, config.upper, config.velocity
     p_slack = np.maximum(0.0, np.maximum(lo - p_s, p_s - hi)) if not direct else np.zeros(n)

@@ -522,3 +522,18 @@ def test_trajectories_are_immutable() -> None:
         traj.coeffs[0, 0, 0] = 1.0
     with pytest.raises(ValueError):
         traj.breaks_ns[0] = 1
+
+
+def test_accepted_ahead_of_time_keeps_the_stamps_before_its_now() -> None:
+    """The realtime worker accepts with now = a predicted stamp (a lead ahead): with
+    keep_from_ns the result still equals the current trajectory from the last answered stamp
+    on, across the current trajectory's breaks in between."""
+    a = accept(HOLD0, cmd([pt([0.3, 0.1, 0.0], 200 * MS), pt([0.0, 0.4, 0.2], 210 * MS),
+                           pt([0.5, 0.5, 0.5], S)]), 0, unlimited())
+    last, ahead = 195 * MS, 215 * MS          # a break of `a` (200, 210 ms) lies between
+    b = accept(a, cmd([pt([-0.2, 0.0, 0.1], S)]), ahead, unlimited(), keep_from_ns=last)
+    for s in range(last, ahead + 1, MS):
+        for x, y in zip(sample(a, s)[:3], sample(b, s)[:3]):
+            np.testing.assert_array_equal(x, y)
+    without = accept(a, cmd([pt([-0.2, 0.0, 0.1], S)]), ahead, unlimited())
+    assert without.breaks_ns[0] > last                   # what keep_from_ns is for
