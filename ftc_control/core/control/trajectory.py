@@ -63,8 +63,8 @@ Refused (each naming the field and the point): unknown or duplicate joint names,
 command without ``allow_partial_joints_goal``, array sizes that do not match
 ``joint_names`` (accelerations need velocities), non-finite values, times that do not
 increase, a start in the past beyond the first point, positions outside the joint limits
-(at the points, and of the interpolation between them: sampled :data:`CHECK_SAMPLES` times per
-segment), and a sampled velocity above the velocity limit.
+(at the points, and of the interpolation between them: sampled every 0.5 ms, and at least
+:data:`CHECK_SAMPLES` times per segment), and a sampled velocity above the velocity limit.
 """
 from __future__ import annotations
 
@@ -82,8 +82,11 @@ NS = 1_000_000_000
 MIN_STOP_S = 0.1
 #: Longest (a longer one comes from absurd velocities: refused) (s).
 MAX_STOP_S = 3600.0
-#: Samples per segment (beyond its ends) at which positions and velocities are checked.
+#: Samples per segment (beyond its ends) at which positions and velocities are checked: at
+#: least this many, and at least one every CHECK_STEP_S (a hundred thousand at most).
 CHECK_SAMPLES = 16
+CHECK_STEP_S = 0.0005
+CHECK_MAX_SAMPLES = 100_000
 #: max |H1''(s)| on [0, 1] of the quintic Hermite basis H1(s) = s - 6s³ + 8s⁴ - 3s⁵ (the
 #: velocity's weight): at s = (16 - √76)/30.
 _S_STAR = (16.0 - math.sqrt(76.0)) / 30.0
@@ -384,12 +387,15 @@ def _check_kernel(breaks: np.ndarray, coeffs: np.ndarray, first: int, lower: np.
     n = coeffs.shape[1]
     for i in range(first, m):
         h = (breaks[i + 1] - breaks[i]) * 1e-9
+        # at least every CHECK_STEP_S (denser than any control period that samples it), at
+        # most CHECK_MAX_SAMPLES per segment
+        k = min(max(samples, int(h / CHECK_STEP_S)), CHECK_MAX_SAMPLES)
         for j in range(n):
             c = coeffs[i, j]
             ps = p_slack[j] if i == first else 0.0
             vs = v_slack[j] if i == first else 0.0
-            for s in range(samples + 2):
-                tau = h * s / (samples + 1)
+            for s in range(k + 2):
+                tau = h * s / (k + 1)
                 q = c[0] + tau * (c[1] + tau * (c[2] + tau * (c[3] + tau * (c[4]
                                                                             + tau * c[5]))))
                 v = c[1] + tau * (2.0 * c[2] + tau * (3.0 * c[3] + tau * (4.0 * c[4]

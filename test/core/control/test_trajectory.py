@@ -537,3 +537,22 @@ def test_accepted_ahead_of_time_keeps_the_stamps_before_its_now() -> None:
             np.testing.assert_array_equal(x, y)
     without = accept(a, cmd([pt([-0.2, 0.0, 0.1], S)]), ahead, unlimited())
     assert without.breaks_ns[0] > last                   # what keep_from_ns is for
+
+
+def test_the_velocity_check_finds_a_peak_between_coarse_samples() -> None:
+    """A segment whose speed peaks 0.1 % above the limit between the 16 coarse samples:
+    refused (the interpolation is checked every 0.5 ms); just below the limit: accepted."""
+    cfg = TrajectoryConfig(J, np.full(3, -10.0), np.full(3, 10.0), np.full(3, 2.0),
+                           np.full(3, 4.0))
+    # a smoothstep of height d over T peaks at 1.875 d / T at its middle
+    T = 2 * S
+    for factor, refused in ((1.001, True), (0.999, False)):
+        d = factor * 2.0 * 2.0 / 1.875
+        c = cmd([pt([d, 0.0, 0.0], T)])
+        if refused:
+            with pytest.raises(FtcTrajectoryError, match="above the velocity limit"):
+                accept(HOLD0, c, 0, cfg)
+        else:
+            traj = accept(HOLD0, c, 0, cfg)
+            _, v, _ = states(traj, np.arange(0, T + 1, 100_000))
+            assert np.abs(v).max() <= 2.0
