@@ -128,10 +128,19 @@ def test_lockstep_send_trajectory_and_bag_replay_equal_ftc_sim(ros_env: dict,
                         ["-o", str(bag), "/ftc_controller/joint_trajectory", "/clock"])
             _start_loop(graph, params, probe, [])
             _wait_sent(_send(first, ros_env, "--subscribers", "2"))    # controller, recorder
+            # the second command's process starts now and waits for a third subscriber, which
+            # the test adds once the run is under way: it then arrives mid-run without the
+            # seconds a new process needs to start and be discovered
+            during = _send(second, ros_env, "--stamp", str(SECOND_STAMP), "--subscribers", "3")
             _plant(graph, params, DURATION,
                    "[probe,velocity_observer@joint_states,bag_recorder@clock]")
             assert probe.wait_for("/plant/ground_truth", 200, 60)     # the run is under way
-            during = _send(second, ros_env, "--stamp", str(SECOND_STAMP))
+            from rclpy.qos import QoSProfile, ReliabilityPolicy
+            from trajectory_msgs.msg import JointTrajectory
+            probe.node.create_subscription(JointTrajectory, "/ftc_controller/joint_trajectory",
+                                           lambda _m: None,
+                                           QoSProfile(depth=10,
+                                                      reliability=ReliabilityPolicy.RELIABLE))
             _wait_sent(during)
             assert graph.wait("plant_simulator", timeout=120) == 0, \
                 graph.nodes["plant_simulator"].tail()
