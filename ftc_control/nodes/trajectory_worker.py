@@ -24,8 +24,9 @@ callback (priority inversion). A first version with a thread made 54 % of the pe
 against 4 % without, streaming 1,000-point trajectories at 10 Hz, in one run on the loaded
 2-core VM; that version also wrote a log line inside the callback for every command (an rclpy
 log call costs 0.1-0.3 ms), and the two causes were not measured apart. With the process and
-the log lines written after the torque, bench/bench_trajectory_stream.py measured 0.18 % late
-periods with the stream against 0.34 % without (medians of 4 runs each). The process runs at
+the log lines written after the torque, bench/bench_trajectory_stream.py measured 0.18 % and
+0.78 % late periods with the stream against 0.34 % and 0.38 % without (two runs, medians of
+4 runs per set-up each; docs/trajectories.md). The process runs at
 nice 19 under normal scheduling: the control processes always go first. The main process's
 two helper threads only block in pipe reads and writes (which release the lock) and
 (un)pickle a message.
