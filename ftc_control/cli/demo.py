@@ -120,6 +120,11 @@ def _namespaced_params(src: Path, dst: Path, mode: str, follows: bool = False) -
     return dst
 
 
+#: The demo's own node: it watches the graph, and its subscription to a plant's ground truth
+#: is that plant's go.
+MONITOR = "ftc_demo_monitor"
+
+
 class Monitor:
     """An in-process rclpy node that watches the graph: subscriptions and simulated time."""
 
@@ -129,12 +134,13 @@ class Monitor:
         self.rclpy = rclpy
         self.ctx = Context()
         rclpy.init(context=self.ctx, args=[])
-        self.node = rclpy.create_node("ftc_demo_monitor", context=self.ctx)
+        self.node = rclpy.create_node(MONITOR, context=self.ctx)
         from rclpy.executors import SingleThreadedExecutor
         self.executor = SingleThreadedExecutor(context=self.ctx)
         self.executor.add_node(self.node)
-        self.stamp_ns = 0
-        self.sub = None
+        #: Newest stamp seen per watched topic (ns).
+        self.stamps: dict[str, int] = {}
+        self.subs: dict[str, Any] = {}
 
     def subscribed(self, edges: dict[str, list[str]]) -> bool:
         """Has each listed node subscribed to its topic (``{topic: [node names]}``)?"""
@@ -145,18 +151,16 @@ class Monitor:
         return True
 
     def watch(self, topic: str) -> None:
-        """Follow the stamps on a JointState topic (best effort, newest only)."""
+        """Follow the stamps on a JointState topic (best effort, newest only): ``stamps``."""
         from rclpy.qos import QoSProfile, ReliabilityPolicy
         from sensor_msgs.msg import JointState
 
-        from ftc_control.messages.joint_state import decode_joint_state
-        if self.sub is not None:
-            self.node.destroy_subscription(self.sub)
-        self.stamp_ns = 0
+        from ftc_control.messages.joint_state import peek_stamp
+        self.stamps[topic] = 0
 
         def cb(data: bytes) -> None:
-            self.stamp_ns = max(self.stamp_ns, decode_joint_state(data).stamp_ns)
-        self.sub = self.node.create_subscription(
+            self.stamps[topic] = max(self.stamps[topic], peek_stamp(data) or 0)
+        self.subs[topic] = self.node.create_subscription(
             JointState, topic, cb, QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT),
             raw=True)
 
@@ -188,74 +192,130 @@ def _check_alive(graph: Graph, names: list[str]) -> None:
                            f"(log: {node.log_path}); last lines:\n{node.tail()}")
 
 
-def _wait(monitor: Monitor, graph: Graph, until: Any, alive: list[str], timeout: float,
-          what: str) -> None:
-    deadline = time.monotonic() + timeout
-    while not until():
-        _check_alive(graph, alive)
-        if time.monotonic() > deadline:
-            raise NodeDied(f"timed out after {timeout:g} s waiting for {what}")
+class Scenario:
+    """One scenario of the demo in the running graph: its nodes, what they must be connected
+    to before its plant starts, and where it is (``waiting``, ``connecting``, ``running``,
+    ``done``)."""
+
+    def __init__(self, name: str, params: Path, ns: str, duration: float,
+                 trajectory: list[Any] | None) -> None:
+        self.name, self.params, self.ns, self.trajectory = name, params, ns, trajectory
+        self.ros = ["--ros-args", "--params-file", str(params)]
+        if ns:
+            self.ros += ["-r", f"__ns:={ns}", "-r", f"/clock:={ns}/clock"]
+        self.obs, self.ctl, self.plant = (f"{name}.velocity_observer", f"{name}.ftc_controller",
+                                          f"{name}.plant_simulator")
+        sc = load_scenario_with(params)
+        self.edges = {f"{ns}/velocity_observer/joint_states": ["bag_recorder"],
+                      f"{ns}/ftc_controller/torque": ["bag_recorder"],
+                      f"{ns}/ftc_controller/reference": ["bag_recorder"]}
+        if sc.params["ftc_controller"]["velocity_source"] == "observer":
+            self.edges[f"{ns}/velocity_observer/joint_states"].append("ftc_controller")
+        if sc.params["velocity_observer"]["observer_type"] != "model_free":
+            self.edges[f"{ns}/ftc_controller/torque"].append("velocity_observer")
+        if trajectory:
+            self.edges[f"{ns}/ftc_controller/joint_trajectory"] = ["bag_recorder",
+                                                                  "ftc_controller"]
+        self.target_ns = int(round(duration * 1e9))
+        self.duration = duration
+        self.state = "waiting"
+        self.since = 0.0          # when the state began (monotonic s)
+        self.connected = 0.0      # when every edge was first seen (0: not yet)
+        self.pub: Any = None
+        self.sent = 0.0           # when the trajectory went out (0: not yet)
+
+    def progress(self, monitor: Monitor) -> float:
+        if self.state == "done":
+            return 1.0
+        if self.state != "running":
+            return 0.0
+        return min(monitor.stamps.get(f"{self.ns}/plant/ground_truth", 0) / self.target_ns,
+                   1.0)
+
+
+#: Seconds a scenario may take to connect (its processes start and are discovered).
+CONNECT_TIMEOUT = 60.0
+#: What announced is not yet matched: a moment between seeing the edges and the first sample.
+MATCH_MARGIN = 0.3
+
+
+def run_scenarios(graph: Graph, monitor: Monitor, scenarios: list[Scenario],
+                  progress: Progress, *, side_by_side: bool) -> None:
+    """Run the scenarios in the graph (the recorder is up): their observers and controllers
+    start, then each plant once its scenario is connected; ``side_by_side`` (lockstep) runs
+    them all at once, else one after the other (a realtime loop has the machine to itself).
+
+    A lockstep run does not depend on its timing, so scenarios beside each other give the
+    numbers they give alone, while the start-up of one overlaps the run of another.
+    """
+    from rclpy.duration import Duration
+
+    from ftc_control.messages.joint_trajectory import to_cdr
+
+    def begin(s: Scenario) -> None:
+        graph.start(s.obs, MODULES["velocity_observer"], s.ros)
+        graph.start(s.ctl, MODULES["ftc_controller"], s.ros)
+        # the plant starts now too (its start-up beside the others'), and holds its first
+        # sample until this monitor subscribes to its ground truth: the go of launch()
+        graph.start(s.plant, MODULES["plant_simulator"],
+                    s.ros + ["-p", f"max_duration:={float(s.duration)}",
+                             "-p", "wait_for_nodes:=[bag_recorder,velocity_observer@joint_states,"
+                                   f"{MONITOR}@plant/ground_truth]"])
+        if s.trajectory:
+            # published before the first sample: the controller takes it in at sample 0, as
+            # ftc sim --trajectory does; the recorder subscribes once it sees this publisher
+            s.pub = monitor.trajectory_publisher(f"{s.ns}/ftc_controller/joint_trajectory")
+        s.state, s.since = "connecting", time.monotonic()
+
+    def launch(s: Scenario) -> None:
+        monitor.watch(f"{s.ns}/plant/ground_truth")   # the plant's go
+        s.state, s.since = "running", time.monotonic()
+
+    while any(s.state != "done" for s in scenarios):
+        busy = any(s.state in ("connecting", "running") for s in scenarios)
+        for s in scenarios:
+            if s.state == "waiting" and (side_by_side or not busy):
+                begin(s)
+                busy = True
+        now = time.monotonic()
+        for s in scenarios:
+            if s.state == "connecting":
+                _check_alive(graph, ["bag_recorder", s.obs, s.ctl, s.plant])
+                if not s.connected:
+                    # lockstep loses nothing only if every subscription is up before the
+                    # first sample
+                    if monitor.subscribed(s.edges):
+                        s.connected = now
+                    elif now - s.since > CONNECT_TIMEOUT:
+                        raise NodeDied(f"timed out after {CONNECT_TIMEOUT:g} s waiting for the "
+                                       f"recorder, observer and controller of {s.name} to "
+                                       f"connect")
+                elif now - s.connected >= MATCH_MARGIN:
+                    if s.pub is not None and not s.sent:
+                        for _arrival, cmd in s.trajectory or ():
+                            s.pub.publish(to_cdr(cmd))
+                        s.sent = now
+                    if s.pub is not None and not s.pub.wait_for_all_acked(Duration(seconds=0)):
+                        if now - s.sent > 5.0:
+                            raise NodeDied(f"the trajectory of {s.name} was not acknowledged "
+                                           f"by the controller and the recorder within 5 s")
+                        continue
+                    launch(s)
+            elif s.state == "running":
+                status = graph.poll().get(s.plant)
+                if status is None:
+                    _check_alive(graph, ["bag_recorder", s.obs, s.ctl])
+                    continue
+                if status != 0:
+                    _check_alive(graph, [s.plant])
+                stopped = graph.stop([s.obs, s.ctl])
+                bad = {n: c for n, c in stopped.items() if c != 0}
+                if bad:
+                    raise NodeDied(f"nodes did not stop cleanly: {bad} (logs in "
+                                   f"{graph.log_dir})")
+                s.state = "done"
         monitor.spin(0.05)
-
-
-def run_scenario(graph: Graph, monitor: Monitor, name: str, params: Path, ns: str,
-                 duration: float, progress: Progress, done: float, share: float,
-                 trajectory: list[Any] | None = None) -> None:
-    """One scenario in the running graph (the recorder is already up); ``trajectory``: the
-    commands (arrival, TrajectoryCommand) to publish before the plant starts."""
-    ros = ["--ros-args", "--params-file", str(params)]
-    if ns:
-        ros += ["-r", f"__ns:={ns}", "-r", f"/clock:={ns}/clock"]
-    obs, ctl, plant = (f"{name}.velocity_observer", f"{name}.ftc_controller",
-                       f"{name}.plant_simulator")
-    graph.start(obs, MODULES["velocity_observer"], ros)
-    graph.start(ctl, MODULES["ftc_controller"], ros)
-    sc = load_scenario_with(params)
-    edges = {f"{ns}/velocity_observer/joint_states": ["bag_recorder"],
-             f"{ns}/ftc_controller/torque": ["bag_recorder"],
-             f"{ns}/ftc_controller/reference": ["bag_recorder"]}
-    if sc.params["ftc_controller"]["velocity_source"] == "observer":
-        edges[f"{ns}/velocity_observer/joint_states"].append("ftc_controller")
-    if sc.params["velocity_observer"]["observer_type"] != "model_free":
-        edges[f"{ns}/ftc_controller/torque"].append("velocity_observer")
-    pub = None
-    if trajectory:
-        # published before the first sample: the controller takes it in at sample 0, as
-        # ftc sim --trajectory does; the recorder subscribes once it sees this publisher
-        pub = monitor.trajectory_publisher(f"{ns}/ftc_controller/joint_trajectory")
-        edges[f"{ns}/ftc_controller/joint_trajectory"] = ["bag_recorder", "ftc_controller"]
-    alive = ["bag_recorder", obs, ctl]
-    # lockstep loses nothing only if every subscription is up before the first sample
-    _wait(monitor, graph, lambda: monitor.subscribed(edges), alive, 60,
-          f"the recorder, observer and controller of {name} to connect")
-    monitor.spin(0.3)   # announced is not yet matched: give the matching a moment
-    if pub is not None and trajectory:
-        from rclpy.duration import Duration
-        from ftc_control.messages.joint_trajectory import to_cdr
-        for _arrival, cmd in trajectory:
-            pub.publish(to_cdr(cmd))
-        if not pub.wait_for_all_acked(Duration(seconds=5.0)):
-            raise NodeDied(f"the trajectory of {name} was not acknowledged by the controller "
-                           f"and the recorder within 5 s")
-        monitor.spin(0.3)
-    monitor.watch(f"{ns}/plant/ground_truth")
-    graph.start(plant, MODULES["plant_simulator"],
-                ros + ["-p", f"max_duration:={float(duration)}",
-                       "-p", "wait_for_nodes:=[bag_recorder,velocity_observer@joint_states]"])
-    target = int(round(duration * 1e9))
-    while True:
-        status = graph.poll().get(plant)
-        if status is not None:
-            if status != 0:
-                _check_alive(graph, [plant])
-            break
-        _check_alive(graph, alive)
-        monitor.spin(0.1)
-        progress(done + share * min(monitor.stamp_ns / target, 1.0))
-    stopped = graph.stop([obs, ctl])
-    bad = {n: c for n, c in stopped.items() if c != 0}
-    if bad:
-        raise NodeDied(f"nodes did not stop cleanly: {bad} (logs in {graph.log_dir})")
+        progress(sum(s.progress(monitor) for s in scenarios) / len(scenarios))
 
 
 def run(args: argparse.Namespace) -> int:
@@ -292,6 +352,20 @@ def run(args: argparse.Namespace) -> int:
             for _t, c in trajectory)
     out.mkdir(parents=True, exist_ok=True)
     (out / "params").mkdir(exist_ok=True)
+    from ftc_control.cli.progress import Stages
+    from ftc_control.report import studies as ST
+
+    stages = Stages()
+    params = None
+    if not args.no_sensitivity and trajectory is None:   # the studies re-run the sine
+        params = {n: load_scenario_with(p) for n, p in chosen}
+    running = None
+    if params:
+        # the report's offline studies, at the lowest priority beside a lockstep graph (the
+        # graph keeps the cores it needs, its numbers do not depend on its speed); after a
+        # realtime run, which should have the machine to itself
+        running = ST.start(ST.plan(params, 3.0), workers=os.cpu_count() or 1, nice=19) \
+            if args.mode == "lockstep" else None
     env = dict(os.environ)
     env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     progress = Progress(f"ftc demo ({args.mode})", enabled=not args.quiet)
@@ -299,15 +373,19 @@ def run(args: argparse.Namespace) -> int:
     namespaced = len(chosen) > 1
     monitor = Monitor()
     graph = Graph(out / "logs", env)
+    live = stages.stage("live graph")
+    live.__enter__()
     try:
         graph.start("bag_recorder", MODULES["bag_recorder"],
                     ["-o", str(bag), "--exclude", r"(^|/)(rosout|parameter_events)$"])
         progress(0.0)
-        for i, (name, src) in enumerate(chosen):
-            params = _namespaced_params(src, out / "params" / f"{name}.yaml", args.mode,
-                                        follows=trajectory is not None)
-            run_scenario(graph, monitor, name, params, f"/{name}" if namespaced else "",
-                         duration, progress, i / len(chosen), 1 / len(chosen), trajectory)
+        scenarios = [Scenario(name, _namespaced_params(src, out / "params" / f"{name}.yaml",
+                                                       args.mode,
+                                                       follows=trajectory is not None),
+                              f"/{name}" if namespaced else "", duration, trajectory)
+                     for name, src in chosen]
+        run_scenarios(graph, monitor, scenarios, progress,
+                      side_by_side=args.mode == "lockstep")
         progress(1.0)
         codes = graph.stop(["bag_recorder"], grace=10.0)
         if codes["bag_recorder"] != 0:
@@ -315,17 +393,23 @@ def run(args: argparse.Namespace) -> int:
                            f"{graph.nodes['bag_recorder'].tail()}")
     except NodeDied as exc:
         graph.stop()
+        if running is not None:
+            running.close()
         print(f"ftc demo: error: {exc}", file=sys.stderr)
         print("ftc demo: stopped every node; nothing was reported", file=sys.stderr)
         return 1
     except BaseException:
         graph.stop()   # never leave a node behind, whatever went wrong
+        if running is not None:
+            running.close()
         raise
     finally:
         monitor.close()
+        live.__exit__(None, None, None)
     wall = time.monotonic() - started
     labels = {(f"/{n}" if namespaced else ""): n for n, _ in chosen}
-    runs, latency = runs_from_bag(bag, labels=labels)
+    with stages.stage("reading the bag"):
+        runs, latency = runs_from_bag(bag, labels=labels)
     for r in runs:
         have = int(r.estimated.sum())
         if have < r.t.shape[0]:
@@ -333,13 +417,18 @@ def run(args: argparse.Namespace) -> int:
                   f"of {r.t.shape[0]} samples (see {out / 'logs'})", file=sys.stderr)
     for text in late_warnings(latency):
         print(f"ftc demo: warning: {text}", file=sys.stderr)
-    params = None
-    if not args.no_sensitivity and trajectory is None:   # the studies re-run the sine
-        params = {n: load_scenario_with(p) for n, p in chosen}
-    files = write_report(runs, out, params=params, mode=args.mode, latency=latency or None)
+    with stages.stage("report"):
+        if params and running is None:
+            running = ST.start(ST.plan(params, 3.0), workers=os.cpu_count() or 1)
+        # the figures are drawn while the studies finish
+        files = write_report(runs, out, params=params, mode=args.mode, latency=latency or None,
+                             studies=None if running is None else running.results)
+    if running is not None:
+        stages.beside(f"{running.simulations} studies", running.seconds)
     if not args.quiet:
         sim = duration * len(chosen)
         print(f"ftc demo: {len(chosen)} scenario(s), {sim:g} s simulated in {wall:.1f} s; "
               f"wrote {bag}, {out / 'report.md'}, {out / 'metrics.json'} and "
               f"{sum(f.suffix == '.png' for f in files)} figures", file=sys.stderr)
+        print(stages.line("ftc demo"), file=sys.stderr)
     return 0

@@ -195,7 +195,9 @@ def run(args: argparse.Namespace) -> int:
             writer = Forked(f"writing the bag {bag_dir}", write_sim_bag, result, scenario,
                             bag_dir)
         with stages.stage("report"):
-            studies = None if running is None else running.results(main=[(scenario, result)])
+            # the figures are drawn while the studies finish
+            studies = None if running is None else (
+                lambda: running.results(main=[(scenario, result)]))
             files = write_report([RunData.from_sim(result)], out, mode="offline",
                                  params=params, sensitivity_duration=STUDY_DURATION,
                                  studies=studies)

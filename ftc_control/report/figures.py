@@ -10,8 +10,9 @@ seconds).
 """
 from __future__ import annotations
 
+import os
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any, Callable, Sequence
 
 import matplotlib
 
@@ -251,6 +252,45 @@ def waypoint_figure(run: RunData, path: Path) -> Path:
         ax.set_xlabel("time (s)")
     fig.suptitle(f"Trajectory and tracking error at the waypoints: {title_of(run.scenario)}")
     return _save(fig, path)
+
+
+class Drawing:
+    """Figures drawn in forked worker processes while the caller goes on (:func:`draw`)."""
+
+    def __init__(self, jobs: Sequence[tuple[Callable[..., list[Path]], tuple[Any, ...]]],
+                 workers: int) -> None:
+        self._pool = None
+        self._done: list[list[Path]] | None = None
+        if workers > 1 and len(jobs) > 1:
+            import multiprocessing
+            from concurrent.futures import ProcessPoolExecutor
+
+            self._pool = ProcessPoolExecutor(max_workers=min(workers, len(jobs)),
+                                             mp_context=multiprocessing.get_context("fork"))
+            self._futures = [self._pool.submit(fn, *args) for fn, args in jobs]
+        else:
+            self._done = [fn(*args) for fn, args in jobs]
+
+    def paths(self) -> list[Path]:
+        """Every figure's path, in the order of the jobs (waits for the workers)."""
+        if self._done is None:
+            try:
+                self._done = [f.result() for f in self._futures]
+            finally:
+                assert self._pool is not None
+                self._pool.shutdown(wait=True, cancel_futures=True)
+        return [p for paths in self._done for p in paths]
+
+
+def draw(jobs: Sequence[tuple[Callable[..., list[Path]], tuple[Any, ...]]],
+         workers: int | None = None) -> Drawing:
+    """Start drawing figures: each job ``(fn, args)`` returns the paths it wrote.
+
+    With more than one core the jobs run in forked processes (a figure is pure Python in
+    matplotlib: a thread would only take turns with the caller), so the figures of a report
+    take about the time of the longest job while the caller does other work.
+    """
+    return Drawing(jobs, os.cpu_count() or 1 if workers is None else workers)
 
 
 def run_figures(run: RunData, outdir: Path) -> list[Path]:

@@ -48,12 +48,31 @@ def find_runs(topics: list[str]) -> list[str]:
     return out
 
 
-def _by_stamp(reader: BagReader, topic: str, joints: list[str] | None, *, first: bool = False
-              ) -> tuple[list[str], dict[int, Any]]:
-    """Decoded messages of ``topic`` keyed by header stamp (the last one wins, or the first)."""
+class _Messages:
+    """The messages of some topics, read in one pass over the bag (each pass of rosbags over
+    an MCAP file reads every chunk, whatever the topics asked for: a pass per topic made the
+    report of ``ftc demo``'s bag read it 28 times)."""
+
+    def __init__(self, reader: BagReader, topics: list[str]) -> None:
+        self._by_topic: dict[str, list[tuple[int, str, int, bytes]]] = {t: [] for t in topics}
+        i = 0
+        for names, logs, datas in reader.batches(topics):
+            for name, log, data in zip(names, logs, datas):
+                self._by_topic[name].append((i, name, log, data))
+                i += 1
+
+    def of(self, *topics: str) -> list[tuple[str, int, bytes]]:
+        """``(topic, log time, data)`` of these topics, in log-time order."""
+        rows = sorted(r for t in topics for r in self._by_topic.get(t, ()))
+        return [(name, log, data) for _i, name, log, data in rows]
+
+
+def _by_stamp(rows: list[tuple[str, int, bytes]], joints: list[str] | None, *,
+              first: bool = False) -> tuple[list[str], dict[int, Any]]:
+    """Decoded JointStates keyed by header stamp (the last one wins, or the first)."""
     out: dict[int, Any] = {}
     names: list[str] | None = joints
-    for _t, _ty, _log, data in reader.messages([topic]):
+    for _t, _log, data in rows:
         msg = decode_joint_state(data)
         if names is None:
             names = list(msg.names)
@@ -79,14 +98,19 @@ def _field(msgs: dict[int, Any], stamps: np.ndarray, field: str, n: int) -> np.n
     return arr
 
 
-def latency_of(reader: BagReader, prefix: str) -> dict[str, float] | None:
-    """The last loop-latency report of a realtime plant, in ms and a share."""
+def latency_of(reader: BagReader, prefix: str, rows: list[tuple[str, int, bytes]] | None = None
+               ) -> dict[str, float] | None:
+    """The last loop-latency report of a realtime plant, in ms and a share (``rows``: the
+    topic's messages when they were read already)."""
     topic = prefix + LAT
-    if topic not in {t.topic for t in reader.topics}:
+    info = {t.topic: t.msgtype for t in reader.topics}
+    if topic not in info:
         return None
+    if rows is None:
+        rows = [(t, log, data) for t, _ty, log, data in reader.messages([topic])]
     last = None
-    for _t, msgtype, _log, data in reader.messages([topic]):
-        last = reader.deserialize(data, msgtype)
+    for _t, _log, data in rows:
+        last = reader.deserialize(data, info[topic])
     if last is None or len(last.data) < 4:
         return None
     p50, p99, late, count = (float(x) for x in last.data[:4])
@@ -123,19 +147,23 @@ def _runs(reader: BagReader, path: str | Path, labels: dict[str, str] | None
             f"and {EST} for the velocity estimate; the bag has {', '.join(sorted(topics)) or 'no topics'}")
     runs = []
     latency = {}
+    have = set(topics)
+    msgs = _Messages(reader, [p + t for p in prefixes for t in (GT, REF, EST, TAU, LAT, TRAJ)
+                              if p + t in have] + [c for c in (CLOCK, *(p + CLOCK for p in prefixes))
+                                                   if c in have])
     for prefix in prefixes:
         label = (labels or {}).get(prefix) or (prefix.strip("/") or Path(path).resolve().parent.name
                                                if Path(path).name == "bag" else
                                                prefix.strip("/") or Path(path).name)
-        joints, gt = _by_stamp(reader, prefix + GT, None)
-        _, ref = _by_stamp(reader, prefix + REF, joints)
+        joints, gt = _by_stamp(msgs.of(prefix + GT), None)
+        _, ref = _by_stamp(msgs.of(prefix + REF), joints)
         est: dict[int, Any] = {}
         if prefix + EST in topics:
-            _, est = _by_stamp(reader, prefix + EST, joints)
+            _, est = _by_stamp(msgs.of(prefix + EST), joints)
         tau_cmd: dict[int, Any] = {}
         if prefix + TAU in topics:
             # the first per stamp: the controller's zero torque at shutdown repeats the last one
-            _, tau_cmd = _by_stamp(reader, prefix + TAU, joints, first=True)
+            _, tau_cmd = _by_stamp(msgs.of(prefix + TAU), joints, first=True)
         stamps = np.array(sorted(set(gt) & set(ref)), dtype=np.int64)
         if stamps.size < 2:
             raise FtcBagError(f"{path}: run {prefix or '/'} has {stamps.size} samples with "
@@ -151,10 +179,10 @@ def _runs(reader: BagReader, path: str | Path, labels: dict[str, str] | None
         tau[:-1] = applied[1:]
         tau[-1] = _field(tau_cmd, stamps[-1:], "effort", n)[0] if tau_cmd else applied[-1]
         tau = np.where(np.isfinite(tau), tau, 0.0)
-        wt, wq = _waypoints(reader, prefix, stamps, joints, qd, vd)
+        wt, wq = _waypoints(reader, prefix, stamps, joints, qd, vd, msgs)
         runs.append(RunData(stamps * 1e-9, q, v, qd, vd, p2, tau, joints, label, str(path),
                             waypoint_t=wt, waypoints=wq))
-        lat = latency_of(reader, prefix)
+        lat = latency_of(reader, prefix, msgs.of(prefix + LAT))
         if lat is not None:
             latency[label] = lat
     return runs, latency
@@ -171,7 +199,7 @@ def _clock_ns(data: bytes) -> int:
     return int(sec) * 1_000_000_000 + int(nsec)
 
 
-def trajectory_commands(reader: BagReader, topic: str
+def trajectory_commands(reader: BagReader, topic: str, msgs: _Messages | None = None
                         ) -> list[tuple[int, TrajectoryCommand | FtcTrajectoryError]]:
     """The JointTrajectory messages of ``topic``, with when they arrived in the run's time.
 
@@ -191,7 +219,9 @@ def trajectory_commands(reader: BagReader, topic: str
     cur_val = -1
     prev_val = -1                   # the latest clock logged before cur_log
     start = reader.start_ns
-    for t, _ty, log, data in reader.messages(wanted):
+    rows = msgs.of(*wanted) if msgs is not None else \
+        [(t, log, data) for t, _ty, log, data in reader.messages(wanted)]
+    for t, log, data in rows:
         if t == clock:
             try:
                 value = _clock_ns(data)
@@ -215,8 +245,8 @@ def trajectory_commands(reader: BagReader, topic: str
 
 
 def _waypoints(reader: BagReader, prefix: str, stamps: np.ndarray, joints: list[str],
-               qd: np.ndarray | None = None, vd: np.ndarray | None = None
-               ) -> tuple[np.ndarray, np.ndarray]:
+               qd: np.ndarray | None = None, vd: np.ndarray | None = None,
+               msgs: _Messages | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Waypoint times (s) and positions of the run's recorded trajectory commands.
 
     A command is taken to start at its stamp, or (stamp 0) at the first sample after its
@@ -234,7 +264,7 @@ def _waypoints(reader: BagReader, prefix: str, stamps: np.ndarray, joints: list[
     times: list[np.ndarray] = []
     pos: list[np.ndarray] = []
     index = {j: i for i, j in enumerate(joints)}
-    for arrival, cmd in trajectory_commands(reader, topic):
+    for arrival, cmd in trajectory_commands(reader, topic, msgs):
         if isinstance(cmd, FtcTrajectoryError) or not cmd.points:
             continue
         later = stamps[stamps > arrival]

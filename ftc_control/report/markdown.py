@@ -8,14 +8,14 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
-from typing import Any, Hashable, Mapping, Sequence
+from typing import Any, Callable, Hashable, Mapping, Sequence
 
 import numpy as np
 
 from ftc_control.core.simulation.metrics import LATE_SHARE_LIMIT
 from ftc_control.core.simulation.scenario import ScenarioFile
 from ftc_control.report.data import RunData
-from ftc_control.report.figures import (comparison_figures, implicit_figure, run_figures,
+from ftc_control.report.figures import (comparison_figures, draw, implicit_figure, run_figures,
                                         title_of)
 from ftc_control.report.studies import BOUNDARY_LAYERS, VERSIONS, implicit_pairs, other_rate
 from ftc_control.report.studies import plan as plan_studies
@@ -176,7 +176,9 @@ def write_report(runs: Sequence[RunData], outdir: Path, *,
                  params: Mapping[str, ScenarioFile] | None = None, mode: str = "offline",
                  latency: Mapping[str, Mapping[str, float]] | None = None,
                  sensitivity_duration: float = 3.0,
-                 studies: Mapping[tuple[Hashable, ...], RunData] | None = None) -> list[Path]:
+                 studies: Mapping[tuple[Hashable, ...], RunData]
+                 | Callable[[], Mapping[tuple[Hashable, ...], RunData]] | None = None
+                 ) -> list[Path]:
     """Write ``metrics.json``, figures and ``report.md`` into ``outdir``; returns the files.
 
     Parameters
@@ -192,18 +194,21 @@ def write_report(runs: Sequence[RunData], outdir: Path, *,
         Measured loop latency (realtime demo).
     sensitivity_duration : float
         Simulated time of each sensitivity run (s).
-    studies : mapping, optional
+    studies : mapping or callable, optional
         The runs of :func:`ftc_control.report.studies.plan` for ``params`` and
         ``sensitivity_duration``, by key, when the caller ran them (``ftc sim`` does, beside
-        its main run); default: run here.
+        its main run), or a function that waits for them (called while the figures are
+        drawn); default: run here.
     """
     outdir.mkdir(parents=True, exist_ok=True)
-    files: list[Path] = []
-    metrics = {run.scenario: run.metrics() for run in runs}
-    for run in runs:
-        files += run_figures(run, outdir)
+    jobs: list[tuple[Any, tuple[Any, ...]]] = [(run_figures, (run, outdir)) for run in runs]
     if len(runs) > 1:
-        files += comparison_figures(runs, outdir)
+        jobs.append((comparison_figures, (runs, outdir)))
+    drawing = draw(jobs)   # beside what follows: the metrics, the studies' results
+    metrics = {run.scenario: run.metrics() for run in runs}
+    if callable(studies):
+        studies = studies()
+    files: list[Path] = drawing.paths()
 
     sens: dict[str, dict[str, Any]] = {}
     if params and studies is None:

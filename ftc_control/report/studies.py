@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import json
 import multiprocessing
+import os
 import time
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
@@ -227,12 +228,14 @@ class Running:
 
 
 def start(studies: Sequence[Study], *, workers: int = 0,
-          main: Sequence[tuple[ScenarioFile, float]] = ()) -> Running:
+          main: Sequence[tuple[ScenarioFile, float]] = (), nice: int = 0) -> Running:
     """Start the studies: each distinct simulation once, in ``workers`` forked processes
     (0: at :meth:`Running.results`, in this process).
 
     ``main``: (scenario, duration) of runs the caller makes itself; a study of the same
     parameters no longer than such a run is not started (its prefix will stand for it).
+    ``nice``: the workers' niceness increment (``ftc demo`` runs them at 19 beside the live
+    graph, which then keeps the cores it needs).
     """
     skip = {fingerprint(sc): d for sc, d in main}
     todo: dict[tuple[str, float], Study] = {}
@@ -245,7 +248,9 @@ def start(studies: Sequence[Study], *, workers: int = 0,
     futures: dict[tuple[str, float], Any] = {}
     if workers > 0 and todo:
         pool = ProcessPoolExecutor(max_workers=min(workers, len(todo)),
-                                   mp_context=multiprocessing.get_context("fork"))
+                                   mp_context=multiprocessing.get_context("fork"),
+                                   initializer=os.nice if nice else None,
+                                   initargs=(nice,) if nice else ())
         # the longest first: the pool ends when its last study does
         order = sorted(todo.items(), key=lambda kv: -_cost(kv[1]))
         for ident, s in order:

@@ -263,6 +263,7 @@ def rt_rig(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Rig]:
         yield r
 
 
+@pytest.mark.wallclock
 def test_realtime_prepares_off_the_control_path(rt_rig: Rig) -> None:
     """In realtime a worker thread prepares a 1,000-point command and the control callback
     swaps it in at a period boundary: logged with the preparation time, the reference

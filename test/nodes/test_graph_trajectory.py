@@ -195,6 +195,7 @@ def test_lockstep_send_trajectory_and_bag_replay_equal_ftc_sim(ros_env: dict,
         probe.close()
 
 
+@pytest.mark.wallclock
 def test_realtime_tracks_as_in_lockstep(ros_env: dict, tmp_path: Path) -> None:
     """On the wall clock at 1 kHz, the paper's sine sent as a 50 Hz quintic JointTrajectory
     before the start: the RMS tracking error (t >= 1 s) is within 1.5 times that of ftc sim
