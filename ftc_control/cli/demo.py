@@ -368,6 +368,11 @@ def run(args: argparse.Namespace) -> int:
             if args.mode == "lockstep" else None
     env = dict(os.environ)
     env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    if trajectory is not None:
+        # the monitor's trajectory is acknowledged in 0.05 s, not 3 s (the nodes, started
+        # with the environment copied above, keep Fast DDS's defaults)
+        from ftc_control.cli.send_trajectory import quick_acknowledgments
+        quick_acknowledgments()
     progress = Progress(f"ftc demo ({args.mode})", enabled=not args.quiet)
     started = time.monotonic()
     namespaced = len(chosen) > 1

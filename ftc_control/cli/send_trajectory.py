@@ -55,6 +55,39 @@ def register(sub: Any) -> None:
     p.set_defaults(func=run)
 
 
+#: A Fast DDS profile for this process's writers: a heartbeat every 50 ms (Fast DDS's default
+#: is 3 s, and a reliable reader acknowledges on a heartbeat, so the wait for the
+#: acknowledgment of a command took 3 s; with this, 0.05 s here).
+QUICK_HEARTBEAT = """<?xml version="1.0" encoding="UTF-8" ?>
+<profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
+  <data_writer profile_name="ftc_quick_heartbeat" is_default_profile="true">
+    <times>
+      <heartbeatPeriod><sec>0</sec><nanosec>50000000</nanosec></heartbeatPeriod>
+    </times>
+  </data_writer>
+</profiles>
+"""
+
+
+def quick_acknowledgments() -> None:
+    """Make the Fast DDS writers this process creates from now on send heartbeats every
+    50 ms (:data:`QUICK_HEARTBEAT`), unless a profiles file is set already (the user's own
+    wins). Call it before the process's first rclpy context; child processes started with
+    an environment copied before it are not affected."""
+    import atexit
+    import os
+    import tempfile
+
+    if os.environ.get("FASTRTPS_DEFAULT_PROFILES_FILE") or \
+            os.environ.get("FASTDDS_DEFAULT_PROFILES_FILE"):
+        return
+    fd, path = tempfile.mkstemp(prefix="ftc_quick_heartbeat_", suffix=".xml")
+    with os.fdopen(fd, "w") as f:
+        f.write(QUICK_HEARTBEAT)
+    atexit.register(os.unlink, path)
+    os.environ["FASTRTPS_DEFAULT_PROFILES_FILE"] = path
+
+
 def run(args: argparse.Namespace) -> int:
     """Run ``ftc send-trajectory``."""
     from ftc_control.cli.trajectory_input import load_events
@@ -69,6 +102,7 @@ def run(args: argparse.Namespace) -> int:
     events = load_events(args.trajectory, args.trajectory_topic)
     if args.stamp is not None:
         events = [(t, replace(cmd, stamp_ns=int(round(args.stamp * 1e9)))) for t, cmd in events]
+    quick_acknowledgments()   # the wait for the acknowledgment below: 0.05 s, not 3 s
     import rclpy
     from rclpy.context import Context
     from rclpy.duration import Duration

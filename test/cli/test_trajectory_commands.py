@@ -94,27 +94,36 @@ def test_a_sim_bag_is_a_trajectory_input(tmp_path: Path) -> None:
     np.testing.assert_allclose(run.waypoints, [[0.5, -0.3], [0.0, 0.4]])
 
 
-def test_bad_trajectory_inputs_are_named(tmp_path: Path) -> None:
+def test_bad_trajectory_inputs_are_named(tmp_path: Path, capsys) -> None:
+    from ftc_control.cli.main import main
+
+    def ftc(*args: str) -> tuple[int, str, str]:   # in this process: no interpreter start
+        try:
+            code = main(list(args))
+        except SystemExit as exc:                  # --help
+            code = int(exc.code or 0)
+        out = capsys.readouterr()
+        return code, out.out, out.err
+
     params = str(scenario_path("oftc1_implicit"))
-    r = _ftc(["sim", "--params", params, "--trajectory", str(tmp_path / "none.yaml"),
-              "--output", str(tmp_path / "o")])
-    assert r.returncode == 2 and "none.yaml: no such file or bag" in r.stderr
+    code, _, err = ftc("sim", "--params", params, "--trajectory", str(tmp_path / "none.yaml"),
+                       "--output", str(tmp_path / "o"))
+    assert code == 2 and "none.yaml: no such file or bag" in err
     bad = tmp_path / "bad.yaml"
     bad.write_text("joint_names: [joint1]\npoints: [{positions: [1.0]}]\n")
-    r = _ftc(["sim", "--params", params, "--trajectory", str(bad), "--output",
-              str(tmp_path / "o")])
-    assert r.returncode == 2 and "points[0].time_from_start: missing" in r.stderr
-    r = _ftc(["sim", "--params", params, "--duration", "0.2", "--output", str(tmp_path / "s"),
-              "--quiet", "--no-sensitivity"])
-    assert r.returncode == 0, r.stderr
-    r = _ftc(["sim", "--params", params, "--trajectory", str(tmp_path / "s" / "bag"),
-              "--output", str(tmp_path / "o2")])
-    assert r.returncode == 2 and "expected one topic of trajectory_msgs/msg/JointTrajectory" \
-        in r.stderr
-    r = _ftc(["send-trajectory", "--help"])
-    assert r.returncode == 0 and "header.stamp 0 means" in r.stdout and "--stamp" in r.stdout
-    r = _ftc(["sim", "--help"])
-    assert "--trajectory TRAJ" in r.stdout
+    code, _, err = ftc("sim", "--params", params, "--trajectory", str(bad), "--output",
+                       str(tmp_path / "o"))
+    assert code == 2 and "points[0].time_from_start: missing" in err
+    code, _, err = ftc("sim", "--params", params, "--duration", "0.2", "--output",
+                       str(tmp_path / "s"), "--quiet", "--no-sensitivity")
+    assert code == 0, err
+    code, _, err = ftc("sim", "--params", params, "--trajectory", str(tmp_path / "s" / "bag"),
+                       "--output", str(tmp_path / "o2"))
+    assert code == 2 and "expected one topic of trajectory_msgs/msg/JointTrajectory" in err
+    code, out, _ = ftc("send-trajectory", "--help")
+    assert code == 0 and "header.stamp 0 means" in out and "--stamp" in out
+    code, out, _ = ftc("sim", "--help")
+    assert code == 0 and "--trajectory TRAJ" in out
 
 
 def test_a_refused_file_trajectory_is_said_and_the_run_holds(tmp_path: Path) -> None:

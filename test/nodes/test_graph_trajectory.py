@@ -37,20 +37,20 @@ NODES = {
 TOPICS = ["/plant/ground_truth", "/velocity_observer/joint_states", "/ftc_controller/torque",
           "/ftc_controller/reference"]
 FIRST = {"joint_names": ["joint2", "joint1"],               # any order
-         "points": [{"positions": [0.5, 0.4], "time_from_start": 0.8},
-                    {"positions": [-0.2, 0.9], "time_from_start": 1.8},
+         "points": [{"positions": [0.5, 0.4], "time_from_start": 0.5},
+                    {"positions": [-0.2, 0.9], "time_from_start": 1.1},
                     {"positions": [0.1, 0.5], "velocities": [0.3, -0.4],
-                     "time_from_start": 2.8},
+                     "time_from_start": 1.7},
                     {"positions": [0.6, 0.0], "velocities": [0.0, -0.5],
-                     "time_from_start": 3.8},
-                    {"positions": [-0.3, -0.4], "time_from_start": 4.8},
-                    {"positions": [0.3, -0.3], "time_from_start": 5.8}]}
-#: sent during the run, stamped in lockstep time: it replaces FIRST mid-motion at 4.5 s
-SECOND_STAMP = 4.5
+                     "time_from_start": 2.3},
+                    {"positions": [-0.3, -0.4], "time_from_start": 2.9},
+                    {"positions": [0.3, -0.3], "time_from_start": 3.5}]}
+#: sent during the run, stamped in lockstep time: it replaces FIRST mid-motion at 2.7 s
+SECOND_STAMP = 2.7
 SECOND = {"joint_names": ["joint1", "joint2"],
-          "points": [{"positions": [-0.5, 0.2], "time_from_start": 0.7},
-                     {"positions": [0.0, 0.0], "time_from_start": 1.4}]}
-DURATION = 6.3
+          "points": [{"positions": [-0.5, 0.2], "time_from_start": 0.5},
+                     {"positions": [0.0, 0.0], "time_from_start": 1.0}]}
+DURATION = 4.0
 
 
 def _params(tmp: Path, mode: str = "lockstep") -> Path:
