@@ -41,7 +41,7 @@ DPI = 110
 LEFT, RIGHT, BOTTOM, TOP, GAP_W, GAP_H = 1.05, 0.25, 0.55, 0.5, 1.05, 0.3
 #: Decimation bins per pixel column (a whole number: each column is a union of bins, so its
 #: minimum and maximum are exact).
-BINS_PER_COLUMN = 2
+BINS_PER_COLUMN = 1
 #: Decimate only lines with more samples than this many per pixel column.
 DECIMATE_ABOVE = 4
 
@@ -76,6 +76,11 @@ def panels(nrows: int, ncols: int, width: float, row_height: float
     fig.subplots_adjust(left=LEFT / width, right=1.0 - RIGHT / width,
                         bottom=BOTTOM / height, top=1.0 - TOP / height,
                         wspace=GAP_W / panel_w, hspace=GAP_H / panel_h)
+    # a few ticks a panel: matplotlib makes an object (two lines, two labels) per tick, and
+    # for the 28 axes of a 7-joint figure that was most of its drawing time
+    for ax in axes.ravel():
+        ax.xaxis.set_major_locator(ticker.MaxNLocator(6))
+        ax.yaxis.set_major_locator(ticker.MaxNLocator(4))
     return fig, axes
 
 
@@ -152,7 +157,7 @@ def line(ax: Any, t: np.ndarray, y: np.ndarray, *, log: bool = False,
         ax.semilogy(t[keep], y[keep], **kw)
         # one tick per decade at most, labelled 1e-06: minor ticks (8 a decade over 12
         # decades) and mathtext labels were most of a figure's drawing time
-        ax.yaxis.set_major_locator(ticker.LogLocator(numticks=8))
+        ax.yaxis.set_major_locator(ticker.LogLocator(numticks=5))
         ax.yaxis.set_major_formatter(ticker.LogFormatter(labelOnlyBase=True))
         ax.yaxis.set_minor_locator(ticker.NullLocator())
     else:
