@@ -59,7 +59,12 @@ def test_nan_runs_still_break_the_line():
     y[40_000:41_000] = np.nan
     keep = F.envelope(t, y, 0.0, 1.0, 200)
     assert 40_000 in keep                                  # the first NaN of the run is drawn
-    assert np.isfinite(y[keep]).sum() >= 2 * 200
+    # every column keeps its finite extremes (but the two the NaN run fills)
+    lo, hi = column_envelope(t[keep], y[keep], 0.0, 1.0, 200)
+    lo_all, hi_all = column_envelope(t, y, 0.0, 1.0, 200)
+    np.testing.assert_array_equal(lo, lo_all)
+    np.testing.assert_array_equal(hi, hi_all)
+    assert np.isfinite(lo).sum() >= 200 - 2
 
 
 def test_short_lines_are_not_touched():
