@@ -235,6 +235,27 @@ class Scenario:
 
 #: Seconds a scenario may take to connect (its processes start and are discovered).
 CONNECT_TIMEOUT = 60.0
+
+
+def warm_kernels(params_files: list[Path]) -> None:
+    """Load numba's kernels once in this process before the nodes start (compile them, the
+    first time after a checkout, and write numba's cache).
+
+    A fresh clone has no cache yet: a dozen node processes compiling the same kernels at
+    once took more than the minute a scenario is given to connect. The warm-ups are the
+    nodes' own (:meth:`Estimator.warm_up`, :meth:`Law.warm_up`) and one plant period.
+    """
+    from ftc_control.core.simulation.closed_loop import Plant
+    from ftc_control.nodes.ftc_controller import Law
+    from ftc_control.nodes.velocity_observer import Estimator
+
+    for path in params_files:
+        p = load_scenario_with(path).params
+        n = len(p["ftc_controller"]["joints"])
+        Estimator(p["velocity_observer"]).warm_up(n)
+        Law(p["ftc_controller"]).warm_up(n)
+        plant = Plant.from_params(p["plant_simulator"])
+        plant.step(plant.init(), np.zeros(n))
 #: What announced is not yet matched: a moment between seeing the edges and the first sample.
 MATCH_MARGIN = 0.3
 
@@ -389,6 +410,7 @@ def run(args: argparse.Namespace) -> int:
                                                        follows=trajectory is not None),
                               f"/{name}" if namespaced else "", duration, trajectory)
                      for name, src in chosen]
+        warm_kernels([sc.params for sc in scenarios])
         run_scenarios(graph, monitor, scenarios, progress,
                       side_by_side=args.mode == "lockstep")
         progress(1.0)
