@@ -377,6 +377,13 @@ def run(args: argparse.Namespace) -> int:
     from ftc_control.report import studies as ST
 
     stages = Stages()
+    namespaced = len(chosen) > 1
+    files_of = {name: _namespaced_params(src, out / "params" / f"{name}.yaml", args.mode,
+                                         follows=trajectory is not None)
+                for name, src in chosen}
+    with stages.stage("kernels"):
+        # before the nodes and the studies' workers, so that none of them compiles
+        warm_kernels(list(files_of.values()))
     params = None
     if not args.no_sensitivity and trajectory is None:   # the studies re-run the sine
         params = {n: load_scenario_with(p) for n, p in chosen}
@@ -396,7 +403,6 @@ def run(args: argparse.Namespace) -> int:
         quick_acknowledgments()
     progress = Progress(f"ftc demo ({args.mode})", enabled=not args.quiet)
     started = time.monotonic()
-    namespaced = len(chosen) > 1
     monitor = Monitor()
     graph = Graph(out / "logs", env)
     live = stages.stage("live graph")
@@ -405,12 +411,8 @@ def run(args: argparse.Namespace) -> int:
         graph.start("bag_recorder", MODULES["bag_recorder"],
                     ["-o", str(bag), "--exclude", r"(^|/)(rosout|parameter_events)$"])
         progress(0.0)
-        scenarios = [Scenario(name, _namespaced_params(src, out / "params" / f"{name}.yaml",
-                                                       args.mode,
-                                                       follows=trajectory is not None),
-                              f"/{name}" if namespaced else "", duration, trajectory)
-                     for name, src in chosen]
-        warm_kernels([sc.params for sc in scenarios])
+        scenarios = [Scenario(name, files_of[name], f"/{name}" if namespaced else "",
+                              duration, trajectory) for name, _src in chosen]
         run_scenarios(graph, monitor, scenarios, progress,
                       side_by_side=args.mode == "lockstep")
         progress(1.0)
