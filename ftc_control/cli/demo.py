@@ -256,6 +256,22 @@ def warm_kernels(params_files: list[Path]) -> None:
         Law(p["ftc_controller"]).warm_up(n)
         plant = Plant.from_params(p["plant_simulator"])
         plant.step(plant.init(), np.zeros(n))
+
+
+def warm_shipped_kernels() -> list[Path]:
+    """:func:`warm_kernels` of every shipped scenario (the files of config/ that describe all
+    three nodes); the files warmed. ``make test`` calls it before its parallel runs, whose
+    node processes would otherwise compile the same kernels at once after a fresh clone."""
+    from ftc_control.core.simulation.scenario import config_dir
+
+    done = []
+    for path in sorted(config_dir().glob("*.yaml")):
+        try:
+            warm_kernels([path])
+        except FtcError:   # an observer's file, a trajectory: not a scenario
+            continue
+        done.append(path)
+    return done
 #: What announced is not yet matched: a moment between seeing the edges and the first sample.
 MATCH_MARGIN = 0.3
 
