@@ -336,12 +336,14 @@ def test_wait_for_nodes_names_the_topics_to_wait_for(ros_domain: int, tmp_path: 
     rig = MeasurementOnlyRig(ros_domain, tmp_path, params(wait_for_nodes=entries))
     try:
         if starts:
-            assert rig.spin_until(lambda: bool(rig.measured), 20.0), rig.log()
+            # (a loaded machine makes the plant's start-up slow: seen above 20 s beside the
+            # wall-clock tests, in a fresh clone)
+            assert rig.spin_until(lambda: bool(rig.measured), 60.0), rig.log()
             assert stamp_of(rig.measured[0]) == 0
         else:
             # the plant says it waits (after its start-up, which a loaded machine makes slow),
             # and sends nothing meanwhile
-            rig.wait_log("waiting for", 0, timeout=30.0)
+            rig.wait_log("waiting for", 0, timeout=60.0)
             rig.spin_until(lambda: bool(rig.measured), 1.0)
             assert not rig.measured, rig.log()
         rig.proc.send_signal(signal.SIGTERM)
