@@ -31,8 +31,8 @@ demo: $(STAMP)
 	ROS_DOMAIN_ID=$${ROS_DOMAIN_ID:-42} $(BIN)/ftc demo --output runs/demo-$$(date +%Y%m%d-%H%M%S)
 
 # Two runs at once: the tests that time the wall clock (marker wallclock: 1 kHz loops, playback
-# timing, stop deadlines) at normal priority, and beside them the rest on four pytest-xdist
-# workers at nice 10 (most of those wait on processes and messages, not on a core), a module
+# timing, stop deadlines) at normal priority, and beside them the rest on three pytest-xdist
+# workers at nice 19 (most of those wait on processes and messages, not on a core), a module
 # to a worker. The timed tests' log follows the others'. First the shipped
 # scenarios' kernels are loaded once (compiled after a fresh clone, not by every node at once).
 test: $(STAMP)
@@ -40,7 +40,7 @@ test: $(STAMP)
 	@log=$$(mktemp); \
 	$(BIN)/python -m pytest -q -p no:cacheprovider -m wallclock > $$log 2>&1 & timed=$$!; \
 	trap 'kill $$timed 2>/dev/null; rm -f $$log' INT TERM; \
-	nice -n 10 $(BIN)/python -m pytest -q -n 4 --dist loadscope -m "not wallclock"; bulk=$$?; \
+	nice -n 19 $(BIN)/python -m pytest -q -n 3 --dist loadscope -m "not wallclock"; bulk=$$?; \
 	wait $$timed; status=$$?; \
 	echo "== the tests that time the wall clock (beside the others, at normal priority):"; \
 	cat $$log; rm -f $$log; \

@@ -243,19 +243,34 @@ def warm_kernels(params_files: list[Path]) -> None:
 
     A fresh clone has no cache yet: a dozen node processes compiling the same kernels at
     once took more than the minute a scenario is given to connect. The warm-ups are the
-    nodes' own (:meth:`Estimator.warm_up`, :meth:`Law.warm_up`) and one plant period.
+    nodes' own (:meth:`Estimator.warm_up`, :meth:`Law.warm_up`) and one plant period, for
+    each node the file has a section of (an observer's file: the observer alone).
     """
     from ftc_control.core.simulation.closed_loop import Plant
+    from ftc_control.core.simulation.scenario import node_section, read_params_file, TABLES
+    from ftc_control.core.simulation.scenario import validate_node
     from ftc_control.nodes.ftc_controller import Law
     from ftc_control.nodes.velocity_observer import Estimator
 
     for path in params_files:
-        p = load_scenario_with(path).params
-        n = len(p["ftc_controller"]["joints"])
-        Estimator(p["velocity_observer"]).warm_up(n)
-        Law(p["ftc_controller"]).warm_up(n)
-        plant = Plant.from_params(p["plant_simulator"])
-        plant.step(plant.init(), np.zeros(n))
+        path = Path(path)
+        doc = read_params_file(path)
+        shared = node_section(doc, "/**", path)
+        for node in ("velocity_observer", "ftc_controller", "plant_simulator"):
+            if not any(k in doc for k in (node, f"/{node}", f"/**/{node}")):
+                continue
+            names = {spec.name for spec in TABLES[node]}
+            values = {k: v for k, v in shared.items() if k in names}
+            values.update(node_section(doc, node, path))
+            p = validate_node(node, values, (path.resolve().parent,))
+            n = len(p["joints"])
+            if node == "velocity_observer":
+                Estimator(p).warm_up(n)
+            elif node == "ftc_controller":
+                Law(p).warm_up(n)
+            else:
+                plant = Plant.from_params(p)
+                plant.step(plant.init(), np.zeros(n))
 
 
 def warm_shipped_kernels() -> list[Path]:
