@@ -247,21 +247,14 @@ def warm_kernels(params_files: list[Path]) -> None:
     each node the file has a section of (an observer's file: the observer alone).
     """
     from ftc_control.core.simulation.closed_loop import Plant
-    from ftc_control.core.simulation.scenario import node_section, read_params_file, TABLES
+    from ftc_control.core.simulation.scenario import node_values, read_params_file
     from ftc_control.core.simulation.scenario import validate_node
     from ftc_control.nodes.ftc_controller import Law
     from ftc_control.nodes.velocity_observer import Estimator
 
     for path in params_files:
         path = Path(path)
-        doc = read_params_file(path)
-        shared = node_section(doc, "/**", path)
-        for node in ("velocity_observer", "ftc_controller", "plant_simulator"):
-            if not any(k in doc for k in (node, f"/{node}", f"/**/{node}")):
-                continue
-            names = {spec.name for spec in TABLES[node]}
-            values = {k: v for k, v in shared.items() if k in names}
-            values.update(node_section(doc, node, path))
+        for node, values in node_values(read_params_file(path), path, every=False).items():
             p = validate_node(node, values, (path.resolve().parent,))
             n = len(p["joints"])
             if node == "velocity_observer":

@@ -168,11 +168,13 @@ def load_observer_settings(path: str | Path) -> ObserverSettings:
     if not isinstance(doc, Mapping):
         raise FtcParameterError("params", f"{p}: expected a ROS 2 params file (a mapping of "
                                           f"node names), got {type(doc).__name__}")
-    if NODE not in doc:
+    # the node's section may be keyed as ROS 2 matches it: 'node', '/node' or '/**/node'
+    key = next((k for k in (NODE, f"/{NODE}", f"/**/{NODE}") if k in doc), None)
+    if key is None:
         raise FtcParameterError("params", f"{p}: no '{NODE}:' section (sections: "
                                           f"{sorted(map(str, doc))})")
     values = {k: v for k, v in S.node_section(doc, "/**", p).items() if k in _TABLE_BY_NAME}
-    values.update(S.node_section(doc, NODE, p))
+    values.update(S.node_section(doc, key, p))
     return settings_from_values(values, (p.resolve().parent,))
 
 

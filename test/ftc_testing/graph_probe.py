@@ -1,9 +1,11 @@
 """Test helper: an in-process subscriber that collects JointState messages of the live graph."""
 from __future__ import annotations
 
+import subprocess
 import threading
 import time
 from collections import defaultdict
+from typing import Sequence
 
 import numpy as np
 import rclpy
@@ -14,6 +16,8 @@ from sensor_msgs.msg import JointState
 
 from ftc_control.messages.joint_state import decode_joint_state
 from ftc_control.nodes.runtime import FastSpinner
+
+from ftc_testing.startup import wait_started
 
 QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10000,
                  reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
@@ -85,12 +89,22 @@ class Probe:
                 return True
         return False
 
-    def wait_matched(self, topics: list[str], timeout: float) -> bool:
-        """Wait until the probe's subscriptions to ``topics`` see a publisher."""
-        deadline = time.monotonic() + timeout
+    def wait_matched(self, topics: list[str], timeout: float | None = None,
+                     procs: Sequence[subprocess.Popen] = ()) -> bool:
+        """Wait until the probe's subscriptions to ``topics`` see a publisher: ``timeout`` s,
+        or, given the publishing node processes ``procs``, until their start-up outlasts
+        :mod:`ftc_testing.startup`'s deadlines (CPU time, not wall time)."""
         subs = [s for s in self.subs if s.topic_name in topics]
+
+        def matched() -> bool:
+            return all(s.get_publisher_count() > 0 for s in subs)
+
+        if procs:
+            return wait_started(matched, procs)
+        assert timeout is not None, "give a timeout or the processes"
+        deadline = time.monotonic() + timeout
         while time.monotonic() < deadline:
-            if all(s.get_publisher_count() > 0 for s in subs):
+            if matched():
                 return True
             time.sleep(0.05)
         return False

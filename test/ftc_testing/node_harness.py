@@ -27,6 +27,7 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
 from ftc_testing.domains import claim_domain_id
+from ftc_testing.startup import wait_started
 
 THROTTLE_S = 2.1   # s: the nodes' warning throttle period (2 s) and some margin
 
@@ -126,6 +127,13 @@ class NodeRig:
                 return self.spin_while_waiting and cond()    # with it: a last look
             self.executor.spin_once(timeout_sec=self.spin_step)
         return True
+
+    def wait_up(self, cond: Callable[[], bool]) -> bool:
+        """Spin the peer until ``cond()`` holds (True): the node has come up. False once the
+        node has ended, or its start-up has outlasted :mod:`ftc_testing.startup`'s deadlines
+        (CPU time the node used, not wall time: a niced test beside busy ones is slow)."""
+        return wait_started(cond, [self.proc],
+                            lambda: self.executor.spin_once(timeout_sec=self.spin_step))
 
     def log(self, since: int = 0) -> str:
         """The node's output from byte ``since`` on."""

@@ -90,9 +90,8 @@ class Rig(NodeRig):
                 Float64MultiArray, COMMAND_TOPIC,
                 lambda m: self.commands.append((time.monotonic(), m)), QOS)]
         self.params = AsyncParameterClient(self.node, "ftc_controller")
-        ok = self.spin_until(lambda: self.proc.poll() is not None or (
-            self.pub.get_subscription_count() > 0
-            and all(s.get_publisher_count() > 0 for s in subs)), 30.0)
+        ok = self.wait_up(lambda: self.pub.get_subscription_count() > 0
+                          and all(s.get_publisher_count() > 0 for s in subs))
         assert ok and self.proc.poll() is None, f"controller did not come up:\n{self.log()}"
         # best effort: the very first messages may be lost while matching completes
         deadline = time.monotonic() + 10.0

@@ -92,9 +92,9 @@ class Rig(NodeRig):
                                               self.refs.append, QOS),
                 self.node.create_subscription(JointState, "/ftc_controller/torque",
                                               self.torques.append, QOS)]
-        ok = self.spin_until(lambda: self.proc.poll() is not None or (
-            self.pub.get_subscription_count() > 0 and self.traj.get_subscription_count() > 0
-            and all(s.get_publisher_count() > 0 for s in subs)), 30.0)
+        ok = self.wait_up(lambda: self.pub.get_subscription_count() > 0
+                          and self.traj.get_subscription_count() > 0
+                          and all(s.get_publisher_count() > 0 for s in subs))
         assert ok and self.proc.poll() is None, f"controller did not come up:\n{self.log()}"
         self.expected = FollowerState()      # the core's follower, fed what the node is fed
         self.cfg = config(mode)

@@ -35,7 +35,8 @@ def _start(graph: Graph, params: Path, probe: Probe,
                                         *extra.get(name, [])])
     others = [t for t in ("/velocity_observer/joint_states", "/ftc_controller/torque",
                           "/ftc_controller/reference") if any(s.topic_name == t for s in probe.subs)]
-    assert probe.wait_matched(others, 30), "observer/controller did not come up"
+    procs = [graph.nodes[name].proc for name in ("velocity_observer", "ftc_controller")]
+    assert probe.wait_matched(others, procs=procs), "observer/controller did not come up"
     edges = {"/ftc_controller/torque": ["velocity_observer"]}
     if "fidc" not in str(params) and "ftc_state" not in str(params):
         edges["/velocity_observer/joint_states"] = ["ftc_controller"]

@@ -84,7 +84,8 @@ def _start_loop(graph: Graph, params: Path, probe: Probe, plant_extra: list[str]
                 wait_for: str = "[probe,velocity_observer@joint_states]") -> None:
     for name in ("velocity_observer", "ftc_controller"):
         graph.start(name, NODES[name], ["--ros-args", "--params-file", str(params)])
-    assert probe.wait_matched([t for t in TOPICS[1:]], 30), "observer/controller did not come up"
+    procs = [graph.nodes[name].proc for name in ("velocity_observer", "ftc_controller")]
+    assert probe.wait_matched(TOPICS[1:], procs=procs), "observer/controller did not come up"
     assert probe.wait_edges({"/ftc_controller/torque": ["velocity_observer"],
                              "/velocity_observer/joint_states": ["ftc_controller"]}, 30)
 

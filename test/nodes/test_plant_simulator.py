@@ -97,7 +97,7 @@ class Lockstep:
         self.rig = rig
         self.plant = core_plant(LOCKSTEP)
         self.state: PlantState = self.plant.init()
-        ok = rig.spin_until(lambda: bool(rig.truth), 30.0)   # sample 0 is re-sent until answered
+        ok = rig.wait_up(lambda: bool(rig.truth))   # sample 0 is re-sent until answered
         assert ok, f"no sample 0 from the plant:\n{rig.log()}"
 
     def step(self, names: list[str], effort: list[float], tau: list[float]) -> JointState:
@@ -336,14 +336,11 @@ def test_wait_for_nodes_names_the_topics_to_wait_for(ros_domain: int, tmp_path: 
     rig = MeasurementOnlyRig(ros_domain, tmp_path, params(wait_for_nodes=entries))
     try:
         if starts:
-            # (a loaded machine makes the plant's start-up slow: seen above 20 s beside the
-            # wall-clock tests, in a fresh clone)
-            assert rig.spin_until(lambda: bool(rig.measured), 60.0), rig.log()
+            assert rig.wait_up(lambda: bool(rig.measured)), rig.log()
             assert stamp_of(rig.measured[0]) == 0
         else:
-            # the plant says it waits (after its start-up, which a loaded machine makes slow),
-            # and sends nothing meanwhile
-            rig.wait_log("waiting for", 0, timeout=60.0)
+            # the plant says it waits (after its start-up), and sends nothing meanwhile
+            assert rig.wait_up(lambda: "waiting for" in rig.log()), rig.log()
             rig.spin_until(lambda: bool(rig.measured), 1.0)
             assert not rig.measured, rig.log()
         rig.proc.send_signal(signal.SIGTERM)

@@ -77,8 +77,8 @@ class Rig(NodeRig):
         self.sub = self.node.create_subscription(
             JointState, "/velocity_observer/joint_states", self.outputs.append, QOS)
         self.k = 0                      # index of the next ramp sample
-        ok = self.spin_until(lambda: self.proc.poll() is not None or (
-            self.pub.get_subscription_count() > 0 and self.sub.get_publisher_count() > 0), 30.0)
+        ok = self.wait_up(lambda: self.pub.get_subscription_count() > 0
+                          and self.sub.get_publisher_count() > 0)
         assert ok and self.proc.poll() is None, f"observer did not come up:\n{self.log()}"
         if not prime:
             return

@@ -331,3 +331,16 @@ def test_kalman_with_a_zero_input_gain_runs_the_batches_and_equals_stepping():
     s1 = settings_from_values(values, (config_dir(),))
     c = observe(s1, t, q, effort=effort)
     assert not np.allclose(c.p2[:, 6], a.p2[:, 6]) and np.array_equal(c.p2[:, :6], a.p2[:, :6])
+
+
+@pytest.mark.parametrize("key", ["velocity_observer", "/velocity_observer",
+                                 "/**/velocity_observer"])
+def test_the_observer_section_under_any_key_ros_matches(tmp_path, key):
+    """ROS 2 matches a node's section written 'node', '/node' or '/**/node' (ftc demo writes
+    the last); each gives the same settings."""
+    p = tmp_path / "p.yaml"
+    p.write_text(f"/**:\n  ros__parameters:\n    joints: [a, b, c]\n"
+                 f"{key}:\n  ros__parameters:\n    observer_type: model_free\n"
+                 f"    l1: [3.0, 4.0, 5.0]\n    l2: [5.0, 8.0, 12.0]\n")
+    s = load_observer_settings(p)
+    assert list(s.joints) == ["a", "b", "c"]

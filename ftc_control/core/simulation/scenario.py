@@ -742,8 +742,18 @@ def node_section(doc: Mapping[str, Any], key: str, path: Any) -> dict[str, Any]:
     return flat
 
 
-def parse_scenario(doc: Mapping[str, Any], path: Path | str | None = None) -> ScenarioFile:
-    """Split and validate a params-file document (already parsed YAML)."""
+def node_values(doc: Mapping[str, Any], path: Path | str | None = None, every: bool = True
+                ) -> dict[str, dict[str, Any]]:
+    """The flat, not yet validated parameters of each node of a params-file document: its
+    own section (keyed ``node``, ``/node`` or ``/**/node``) over the ``/**`` values its table
+    knows. ``every=False``: the nodes the file has a section for only.
+
+    Raises
+    ------
+    FtcParameterError
+        For a document that is not a mapping of node names, a node given twice, an unknown
+        node, or an unknown parameter under ``/**``.
+    """
     if not isinstance(doc, Mapping):
         raise FtcParameterError("file", f"{path}: expected a ROS 2 params file (a mapping of "
                                         f"node names), got {type(doc).__name__}")
@@ -756,23 +766,31 @@ def parse_scenario(doc: Mapping[str, Any], path: Path | str | None = None) -> Sc
         if name in renamed:
             raise FtcParameterError(key, f"{path}: node {name} is given twice")
         renamed[name] = value
-    doc = renamed
-    unknown = set(doc) - set(NODES) - {"/**"}
+    unknown = set(renamed) - set(NODES) - {"/**"}
     if unknown:
         raise FtcParameterError(sorted(unknown)[0], f"{path}: unknown node (expected "
                                                     f"{', '.join(('/**',) + NODES)})")
-    shared = node_section(doc, "/**", path)
-    base_dirs = (Path(path).resolve().parent,) if path else ()
+    shared = node_section(renamed, "/**", path)
     known_anywhere = {s.name for t in TABLES.values() for s in t}
     for name in shared:
         if name not in known_anywhere:
             raise FtcParameterError(name, f"{path}: unknown parameter under /**")
     out: dict[str, dict[str, Any]] = {}
     for node in NODES:
+        if node not in renamed and not every:
+            continue
         names = {s.name for s in TABLES[node]}
         values = {k: v for k, v in shared.items() if k in names}
-        values.update(node_section(doc, node, path))
-        out[node] = validate_node(node, values, base_dirs)
+        values.update(node_section(renamed, node, path))
+        out[node] = values
+    return out
+
+
+def parse_scenario(doc: Mapping[str, Any], path: Path | str | None = None) -> ScenarioFile:
+    """Split and validate a params-file document (already parsed YAML)."""
+    base_dirs = (Path(path).resolve().parent,) if path else ()
+    out = {node: validate_node(node, values, base_dirs)
+           for node, values in node_values(doc, path).items()}
     joints = {node: tuple(p["joints"]) for node, p in out.items()}
     if len(set(joints.values())) != 1:
         raise FtcParameterError("joints", f"{path}: nodes disagree on joints: {joints}")

@@ -8,7 +8,8 @@ import yaml
 
 from ftc_control.core.dynamics.model import PAPER_ACTUAL, PAPER_ESTIMATED
 from ftc_control.core.simulation.scenario import (apply_overrides, load_scenario,
-                                                  load_scenario_with, scenario_path)
+                                                  load_scenario_with, node_values,
+                                                  scenario_path)
 from ftc_control.errors import FtcParameterError
 
 SHIPPED = ["ftc_state", "oftc1", "oftc2", "fidc"]
@@ -132,3 +133,43 @@ def test_wait_for_nodes_forms() -> None:
                            "probe@/clock", "probe @ plant/ground_truth", "probe@clock"]) == {
         "bag_recorder": PLANT_TOPICS, "velocity_observer": ("joint_states",),
         "probe": ("clock", "plant/ground_truth")}
+
+
+def test_node_values_read_sections_under_every_key_ros_matches() -> None:
+    """'/**/node' (what ftc demo writes so that a section matches in any namespace), '/node'
+    and 'node' are one section; a later /** value is overridden by the node's own; every=False
+    leaves out the nodes without a section (an observer's file)."""
+    doc = {"/**": {"ros__parameters": {"rate_hz": 500.0, "joints": ["a", "b"]}},
+           "/**/ftc_controller": {"ros__parameters": {"reference_type": "trajectory",
+                                                      "rate_hz": 250.0}},
+           "/velocity_observer": {"ros__parameters": {"observer_type": "model_free"}}}
+    given = node_values(doc, "f.yaml", every=False)
+    assert sorted(given) == ["ftc_controller", "velocity_observer"]
+    assert given["ftc_controller"]["reference_type"] == "trajectory"
+    assert given["ftc_controller"]["rate_hz"] == 250.0
+    assert given["velocity_observer"]["rate_hz"] == 500.0
+    every = node_values(doc, "f.yaml")
+    assert every["plant_simulator"] == {"rate_hz": 500.0, "joints": ["a", "b"]}
+    with pytest.raises(FtcParameterError, match="given twice"):
+        node_values({"ftc_controller": {}, "/**/ftc_controller": {}}, "f.yaml")
+    with pytest.raises(FtcParameterError, match="unknown node"):
+        node_values({"/**/joint_trajectory_controller": {}}, "f.yaml")
+
+
+def test_the_demos_trajectory_copy_of_a_file_validates_as_a_trajectory_scenario(
+        tmp_path: Path) -> None:
+    """panda_trajectory's sine (the paper's, never followed) leaves the Panda's velocity
+    limits; the copy ftc demo writes (keys '/**/node', reference_type: trajectory) must be read
+    as a trajectory scenario, as the nodes read it (a regression: the kernels' warm-up read
+    the plain 'node' keys only and refused it)."""
+    from ftc_control.cli.demo import _namespaced_params
+    from ftc_control.core.simulation.scenario import scenario_path, validate_node
+
+    copy = _namespaced_params(scenario_path("panda_trajectory"), tmp_path / "p.yaml",
+                              "lockstep", follows=True)
+    values = node_values(yaml.safe_load(copy.read_text()), copy, every=False)
+    p = validate_node("ftc_controller", values["ftc_controller"], (copy.parent,))
+    assert p["reference_type"] == "trajectory"
+    with pytest.raises(FtcParameterError, match="velocity limit"):
+        validate_node("ftc_controller", dict(values["ftc_controller"], reference_type="sine"),
+                      (copy.parent,))
