@@ -21,15 +21,9 @@ import yaml
 from ftc_testing.domains import claim_domain_id
 from ftc_control.core.simulation.scenario import config_dir
 from ftc_testing.node_harness import node_command, node_env
+from ftc_testing.startup import cpu_seconds
 
 pytestmark = pytest.mark.slow
-
-def cpu_seconds(pid: int) -> float:
-    """User + system CPU time of a process so far (s), from /proc/<pid>/stat."""
-    with open(f"/proc/{pid}/stat") as f:
-        fields = f.read().rsplit(")", 1)[1].split()
-    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
-
 
 def children_of(pid: int) -> list[int]:
     out = []

@@ -344,6 +344,6 @@ def test_wait_for_nodes_names_the_topics_to_wait_for(ros_domain: int, tmp_path: 
             rig.spin_until(lambda: bool(rig.measured), 1.0)
             assert not rig.measured, rig.log()
         rig.proc.send_signal(signal.SIGTERM)
-        assert rig.proc.wait(timeout=2.0) == 0
+        assert rig.proc.wait(timeout=60.0) == 0    # promptly: test_node_signals (timed)
     finally:
         rig.close()
