@@ -30,21 +30,21 @@ setup: $(STAMP)
 demo: $(STAMP)
 	ROS_DOMAIN_ID=$${ROS_DOMAIN_ID:-42} $(BIN)/ftc demo --output runs/demo-$$(date +%Y%m%d-%H%M%S)
 
-# Two runs at once: the tests that time the wall clock (marker wallclock: 1 kHz loops, playback
-# timing, stop deadlines) at normal priority, and beside them the rest on three pytest-xdist
-# workers at nice 19 (most of those wait on processes and messages, not on a core), a module
-# to a worker. The timed tests' log follows the others'. First the shipped
-# scenarios' kernels are loaded once (compiled after a fresh clone, not by every node at once).
+# Two runs, one after the other, so that neither slows the other: first the tests that time
+# the wall clock (marker wallclock: 1 kHz loops, playback timing, stop deadlines) with the
+# machine to themselves, then the rest on two pytest-xdist workers, a module to a worker
+# (--dist loadscope: a module's node rig is started once). Run beside the timed tests, even
+# at nice 19, the others made the 1 kHz loops late and were starved in turn (CI: node
+# start-ups past their deadline, late exits). Both runs always run; either failing fails.
+# First the shipped scenarios' kernels are loaded once (compiled after a fresh clone, not
+# by every node at once).
 test: $(STAMP)
 	@$(BIN)/python -c 'from ftc_control.cli.demo import warm_shipped_kernels as w; w()'
-	@log=$$(mktemp); \
-	$(BIN)/python -m pytest -q -p no:cacheprovider -m wallclock > $$log 2>&1 & timed=$$!; \
-	trap 'kill $$timed 2>/dev/null; rm -f $$log' INT TERM; \
-	nice -n 19 $(BIN)/python -m pytest -q -n 3 --dist loadscope -m "not wallclock"; bulk=$$?; \
-	wait $$timed; status=$$?; \
-	echo "== the tests that time the wall clock (beside the others, at normal priority):"; \
-	cat $$log; rm -f $$log; \
-	exit $$(( bulk || status ))
+	@echo "== the tests that time the wall clock:"; \
+	$(BIN)/python -m pytest -q -p no:cacheprovider -m wallclock; timed=$$?; \
+	echo "== the others, on two workers:"; \
+	$(BIN)/python -m pytest -q -p no:cacheprovider -n 2 --dist loadscope -m "not wallclock"; \
+	bulk=$$?; exit $$(( timed || bulk ))
 
 bench: $(STAMP)
 	$(BIN)/python bench/bench_sim.py

@@ -19,6 +19,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
 from ftc_control.bags.reader import BagReader, BagWarning
+from ftc_testing.startup import wait_started
 
 pytestmark = pytest.mark.slow
 QOS = QoSProfile(depth=5000, reliability=ReliabilityPolicy.RELIABLE)
@@ -47,9 +48,17 @@ class Graph:
     def publishers(self, topics, msgtype=JointState):
         return {t: self.node.create_publisher(msgtype, t, QOS) for t in topics}
 
-    def wait_subscribed(self, pubs, timeout=10.0):
+    def wait_subscribed(self, pubs, proc=None, timeout=10.0):
+        """Wait until the recorder subscribed to each of ``pubs``: given its process
+        ``proc``, by the start-up deadlines of ftc_testing.startup (its CPU time), otherwise
+        ``timeout`` s."""
+        def subscribed():
+            return all(p.get_subscription_count() > 0 for p in pubs.values())
+        if proc is not None:
+            assert wait_started(subscribed, [proc]), "the recorder did not subscribe"
+            return
         deadline = time.monotonic() + timeout
-        while any(p.get_subscription_count() == 0 for p in pubs.values()):
+        while not subscribed():
             assert time.monotonic() < deadline, "the recorder did not subscribe in time"
             time.sleep(0.05)
 
@@ -111,7 +120,7 @@ def test_signal_finalizes_bag_with_every_message(graph, sig, tmp_path):
                           "--compression", "zstd")
     try:
         pubs = graph.publishers(topics)
-        graph.wait_subscribed(pubs)
+        graph.wait_subscribed(pubs, proc)
         sent = publish_burst(pubs, 2000)
     finally:
         rc, err = stop(proc, sig)
@@ -146,7 +155,7 @@ def test_sigkill_loses_at_most_the_open_chunk(graph, tmp_path):
     proc = start_recorder(graph.context.get_domain_id(), "-o", str(bag), "/k/a", "k/b")
     try:
         pubs = graph.publishers(topics)
-        graph.wait_subscribed(pubs)
+        graph.wait_subscribed(pubs, proc)
         first = publish_burst(pubs, 1000)
         time.sleep(1.6)  # > flush period (1 s) + housekeeping period: a chunk is written
         second = publish_burst(pubs, 1000)
@@ -208,7 +217,7 @@ def test_late_topics_regex_exclude_and_max_duration(graph, tmp_path):
     proc = start_recorder(graph.context.get_domain_id(), "-o", str(bag), "--regex", "^/sel/",
                           "--exclude", "skip", "--max-duration", "10")
     first = graph.publishers(["/sel/early", "/sel/skip_me", "/other"], String)
-    graph.wait_subscribed({"/sel/early": first["/sel/early"]})
+    graph.wait_subscribed({"/sel/early": first["/sel/early"]}, proc)
     time.sleep(0.6)
     late = graph.publishers(["/sel/late"], String)  # appears after the recorder started
     graph.wait_subscribed(late)
@@ -233,7 +242,7 @@ def test_recorder_says_what_it_missed(graph, tmp_path):
     proc = start_recorder(graph.context.get_domain_id(), "-o", str(bag), "--regex", "^/rt/")
     try:
         pubs = graph.publishers(["/rt/cut", "/rt/whole"])
-        graph.wait_subscribed(pubs)
+        graph.wait_subscribed(pubs, proc)
         kept = [i for i in range(1000) if not 300 <= i < 500]   # 1 ms steps, 200 absent
         for i in range(1000):
             for topic in ("/rt/whole", "/rt/cut"):

@@ -217,7 +217,8 @@ def test_realtime_tracks_as_in_lockstep(ros_env: dict, tmp_path: Path) -> None:
         with Graph(tmp_path, ros_env) as graph:
             for name in ("velocity_observer", "ftc_controller"):
                 graph.start(name, NODES[name], ["--ros-args", "--params-file", str(params)])
-            assert probe.wait_matched(["/ftc_controller/reference"], 30)
+            assert probe.wait_matched(["/ftc_controller/reference"],
+                                      procs=[graph.nodes["ftc_controller"].proc])
             assert probe.wait_edges({"/velocity_observer/joint_states": ["ftc_controller"]},
                                     30)
             _wait_sent(_send(sine, ros_env))
