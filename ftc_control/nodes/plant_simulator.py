@@ -159,6 +159,8 @@ class PlantSimulator(Node):
             self.seen_since = now
         elif now - self.seen_since >= SETTLE:
             self.started = True
+            self.get_logger().info(f"plant_simulator: {', '.join(self.p['wait_for_nodes'])} "
+                                   "subscribed: the first sample goes out")
         return self.started
 
     # --- parameters ---------------------------------------------------------------------

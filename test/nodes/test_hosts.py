@@ -17,6 +17,7 @@ import pytest
 from ftc_control.cli.launch import Graph
 from ftc_control.core.simulation.scenario import load_scenario_with, scenario_path
 from ftc_control.core.simulation.closed_loop import simulate
+from ftc_testing.startup import wait_started
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "tools"))
 from hosts import Hosts, can_make_hosts, host_env, namespaces  # noqa: E402
@@ -116,7 +117,12 @@ def test_a_cut_link_stops_the_arm_safely_and_the_loop_resumes(hosts: Hosts, ros_
            "-p", "realtime_priority:=0"]
     with Graph(tmp_path / "logs", env) as graph:
         _start(graph, hosts, ros, ["-p", "max_duration:=8.0"], tmp_path / "bag")
-        time.sleep(6.0)                      # discovery, then a few seconds of the loop
+        # discovery across the hosts (its time depends on the machine), then a few seconds of
+        # the loop: a cut before the loop runs tests nothing (seen in CI on a slow machine)
+        plant_log = tmp_path / "logs" / "plant_simulator.log"
+        assert wait_started(lambda: "the first sample goes out" in plant_log.read_text(),
+                            [graph.nodes["plant_simulator"].proc]), plant_log.read_text()
+        time.sleep(2.0)
         alive = {n: p.proc.poll() for n, p in graph.nodes.items()}
         assert all(v is None for v in alive.values()), alive
         hosts.cut("ctl", 0.5)
