@@ -143,6 +143,54 @@ def test_synthetic_panda_base_parameters_recovered(synthetic, base) -> None:  # 
     assert np.linalg.norm(d * (prior - truth)) / np.linalg.norm(d * truth) > 0.05
 
 
+def _base_errors(log, nominal, base):  # noqa: ANN001, ANN202
+    """Identify ``log`` with the defaults of ftc identify; per base parameter: its relative
+    error, its share of the torque, and the Gauss-Markov standard deviation that the log's
+    torque noise leaves it (σ_f² (Wbᵀ Wb)⁻¹ on the fitted rows, σ_f the noise the filter
+    passes: no unbiased estimator does better on these rows)."""
+    motion = ID.prepare_motion(log.t, log.q, log.tau)
+    W = ID.full_regressor(nominal, motion)
+    rows = ID.moving_rows(motion)
+    fit = ID.fit(W, motion.tau, ID.urdf_parameters(nominal), base, prior_weight=100.0,
+                 rows=rows)
+    truth = base.of(ID.urdf_parameters(PL.true_model()).vector())
+    got = base.of(fit.params.vector())
+    Wb = (W * rows[:, :, None]).reshape(-1, W.shape[2])[:, base.independent]
+    share = np.linalg.norm(Wb, axis=0) * np.abs(truth) / np.linalg.norm(Wb @ truth)
+    sigma_f = log.tau_noise * math.sqrt(2 * motion.spec.cutoff_hz / 1000.0)
+    gm = sigma_f * np.sqrt(np.diag(np.linalg.inv(Wb.T @ Wb))) / np.abs(truth)
+    return np.abs(got - truth) / np.abs(truth), share, gm
+
+
+def test_synthetic_panda_without_noise_every_parameter_of_1_percent_share_to_1_percent(
+        nominal, base) -> None:  # noqa: ANN001
+    """The method has no bias of its own: on the same excitation without noise or
+    quantization, every base parameter that makes ≥ 1 % of the torque comes back to 1 %
+    (0.33 % at worst, a torque offset, measured)."""
+    log = PL.panda_log(30.0, tau_noise=0.0, q_noise=0.0, counts_per_rev=2 ** 40)
+    rel, share, _ = _base_errors(log, nominal, base)
+    big = share >= 0.01
+    assert big.sum() >= 15
+    assert np.all(rel[big] < 0.01), dict(zip(np.array(base.labels())[big], rel[big]))
+
+
+def test_synthetic_panda_small_parameters_within_what_the_noise_allows(
+        synthetic, nominal, base) -> None:  # noqa: ANN001
+    """With the noise, a parameter that makes only 1-3 % of the torque cannot be pinned to
+    1 % by any unbiased estimator when its Gauss-Markov deviation is about 1 % (the torque
+    offsets of joints 2 and 4: 1.3 % and 1.1 % on 30 s). Each one with a share ≥ 1 % is
+    within 1 % or three of those deviations."""
+    log = synthetic[0]
+    rel, share, gm = _base_errors(log, nominal, base)
+    big = share >= 0.01
+    bound = np.maximum(0.01, 3.0 * gm)
+    assert np.all(rel[big] < bound[big]), {
+        name: (r, b) for name, r, b in zip(np.array(base.labels())[big], rel[big], bound[big])
+        if r >= b}
+    # the bound is the noise's, not a loose one: where the deviation is small, it is 1 %
+    assert np.sum(big & (bound == 0.01)) >= big.sum() - 4
+
+
 def test_synthetic_panda_torques_predicted_to_the_noise_level(synthetic) -> None:  # noqa: ANN001
     """The residual against the measured torque is the measurement noise that passes the
     filter (white noise of σ through a low-pass of cutoff fc: about σ sqrt(2 fc / rate)
