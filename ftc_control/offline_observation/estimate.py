@@ -168,8 +168,7 @@ def load_observer_settings(path: str | Path) -> ObserverSettings:
     if not isinstance(doc, Mapping):
         raise FtcParameterError("params", f"{p}: expected a ROS 2 params file (a mapping of "
                                           f"node names), got {type(doc).__name__}")
-    # the node's section may be keyed as ROS 2 matches it: 'node', '/node' or '/**/node'
-    key = next((k for k in (NODE, f"/{NODE}", f"/**/{NODE}") if k in doc), None)
+    key = S.node_key(doc, NODE)
     if key is None:
         raise FtcParameterError("params", f"{p}: no '{NODE}:' section (sections: "
                                           f"{sorted(map(str, doc))})")

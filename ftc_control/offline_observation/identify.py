@@ -102,14 +102,12 @@ def load_setup(params: str | Path, urdf: str | Path | None = None) -> Setup:
     if not isinstance(doc, Mapping):
         raise FtcParameterError("params", f"{path}: expected a ROS 2 params file")
     doc = dict(doc)
-    keys = {k[4:] if k.startswith("/**/") else k.lstrip("/") if k != "/**" else k: k
-            for k in doc}
-    section = next((s for s in _SECTIONS if s in keys), "velocity_observer")
+    section = next((s for s in _SECTIONS if S.node_key(doc, s)), "velocity_observer")
     table = {sp.name for sp in S.TABLES[section]}
-    values = {k: v for k, v in S.node_section(doc, keys.get("/**", "/**"), path).items()
-              if k in table}
-    if section in keys:
-        values.update(S.node_section(doc, keys[section], path))
+    values = {k: v for k, v in S.node_section(doc, "/**", path).items() if k in table}
+    key = S.node_key(doc, section)
+    if key is not None:
+        values.update(S.node_section(doc, key, path))
     if urdf is not None:
         values.pop("robot_description", None)
         values["urdf_path"] = str(Path(urdf).resolve())

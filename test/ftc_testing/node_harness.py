@@ -131,7 +131,7 @@ class NodeRig:
     def wait_up(self, cond: Callable[[], bool]) -> bool:
         """Spin the peer until ``cond()`` holds (True): the node has come up. False once the
         node has ended, or its start-up has outlasted :mod:`ftc_testing.startup`'s deadlines
-        (CPU time the node used, not wall time: a niced test beside busy ones is slow)."""
+        (CPU time the node used, not wall time: on a loaded machine a start-up is slow)."""
         return wait_started(cond, [self.proc],
                             lambda: self.executor.spin_once(timeout_sec=self.spin_step))
 

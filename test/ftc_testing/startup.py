@@ -1,9 +1,9 @@
 """Test helper: deadlines for a node process to come up, counted in its CPU time.
 
-``make test`` runs the tests that time the wall clock at normal priority and the others beside
-them at ``nice 19``. When the former keep both cores busy, a node started by one of the latter
-gets a small share of a core: its start-up (imports, Pinocchio, numba's cached kernels: about
-2 s of CPU) then takes minutes of wall time, though nothing is wrong. A start-up deadline in
+A node's start-up (imports, Pinocchio, numba's cached kernels) takes about 2 s of CPU. On a
+machine whose cores are busy with other work (two xdist workers and their nodes, another job,
+a slow VM hour; in CI once the node tests ran niced beside the timed ones and got about 15/1024
+of a core) that can take minutes of wall time, though nothing is wrong. A start-up deadline in
 wall seconds would fail there. This one fails when the node has *worked* ``cpu_s`` seconds
 without coming up (it is stuck in a loop, or compiling what it should not), when it ended, or,
 for a node that waits on something that never comes, after ``wall_s`` seconds.

@@ -324,8 +324,9 @@ def test_sigint_publishes_zero_torque_once(ros_domain: int, tmp_path: Path) -> N
         assert np.any(np.asarray(tau.effort) != 0)
         t_signal = time.monotonic()
         rig.proc.send_signal(signal.SIGINT)
-        # that it ends promptly is test_node_signals' (timed, at normal priority); here, niced
-        # beside the timed tests, that it ends with status 0 after its one zero torque
+        # that it ends promptly is test_node_signals' claim (timed, with the machine to
+        # itself); here, on a worker beside others, that it ends with status 0 after its one
+        # zero torque
         assert rig.proc.wait(timeout=60.0) == 0, rig.log()
         rig.spin_until(lambda: False, 0.3)
         after = [m for t, m in rig.torques if t > t_signal]

@@ -742,6 +742,12 @@ def node_section(doc: Mapping[str, Any], key: str, path: Any) -> dict[str, Any]:
     return flat
 
 
+def node_key(doc: Mapping[str, Any], node: str) -> str | None:
+    """The key of ``node``'s section in a params-file document, written as ROS 2 matches it
+    (``node``, ``/node`` or ``/**/node``); None if it has none."""
+    return next((k for k in (node, f"/{node}", f"/**/{node}") if k in doc), None)
+
+
 def node_values(doc: Mapping[str, Any], path: Path | str | None = None, every: bool = True
                 ) -> dict[str, dict[str, Any]]:
     """The flat, not yet validated parameters of each node of a params-file document: its
