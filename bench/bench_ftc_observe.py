@@ -37,10 +37,11 @@ import contextlib
 import io
 import shutil
 import tempfile
-import time
 from pathlib import Path
 
 import numpy as np
+
+from timing import best   # bench/timing.py: the script's own folder is on sys.path
 
 JOINTS = [f"arm_joint_{i}" for i in range(1, 8)]
 
@@ -89,15 +90,6 @@ def write_params(path: Path, case: str) -> None:
     path.write_text(
         "velocity_observer:\n  ros__parameters:\n    observer_type: model_free\n"
         f"    joints: {JOINTS}\n    accel_bound: {[la] * 7}\n    max_gap: 0.1\n")
-
-
-def best(fn, repeat: int) -> float:
-    times = []
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
-    return min(times)
 
 
 def main() -> None:

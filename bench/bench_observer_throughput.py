@@ -10,22 +10,18 @@ for 7 joints (batch path of `ftc observe`).
 from __future__ import annotations
 
 import sys
-import time
 
 import numpy as np
 
 from ftc_control.core.observers import differentiator as D
 from ftc_control.core.observers import timebase as T
 
+from timing import best   # bench/timing.py: the script's own folder is on sys.path
+
 
 def _best(fn, repeats: int = 3) -> float:
     fn()  # compile / warm up
-    best = float("inf")
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        fn()
-        best = min(best, time.perf_counter() - t0)
-    return best
+    return best(fn, repeats)
 
 
 def main() -> None:

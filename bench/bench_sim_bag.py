@@ -18,10 +18,11 @@ from __future__ import annotations
 import argparse
 import shutil
 import tempfile
-import time
 from pathlib import Path
 
 import numpy as np
+
+from timing import best   # bench/timing.py: the script's own folder is on sys.path
 
 
 def floor_mcap(path: Path, topics: dict[str, str], order: tuple[str, ...],
@@ -74,15 +75,6 @@ def per_message(path: Path, result, scenario) -> int:
                     ("/ftc_controller/torque", enc.encode(s, empty, empty, command[k]))):
                 bag.write(topic, s, data)
         return bag.message_count
-
-
-def best(fn, repeat: int) -> float:
-    times = []
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
-    return min(times)
 
 
 def main() -> None:
