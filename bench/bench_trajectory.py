@@ -27,8 +27,9 @@ from numba import njit
 
 from ftc_control.core.control.reference import SineReference
 from ftc_control.core.control.trajectory import (TrajectoryCommand, TrajectoryConfig,
-                                                 TrajectoryPoint, _sample_kernel, accept,
-                                                 hold_trajectory, sample)
+                                                 TrajectoryPoint, _eval_segment,
+                                                 _sample_kernel, accept, hold_trajectory,
+                                                 sample)
 from ftc_control.messages.joint_trajectory import from_cdr, to_cdr
 
 N_JOINTS = 7
@@ -56,12 +57,7 @@ def linear_from_first(breaks: np.ndarray, coeffs: np.ndarray, end: np.ndarray, s
     while stamp >= breaks[i + 1]:
         i += 1
     tau = (stamp - breaks[i]) * 1e-9
-    for j in range(n):
-        c = coeffs[i, j]
-        q[j] = c[0] + tau * (c[1] + tau * (c[2] + tau * (c[3] + tau * (c[4] + tau * c[5]))))
-        v[j] = c[1] + tau * (2.0 * c[2] + tau * (3.0 * c[3] + tau * (4.0 * c[4]
-                                                                     + tau * 5.0 * c[5])))
-        a[j] = 2.0 * c[2] + tau * (6.0 * c[3] + tau * (12.0 * c[4] + tau * 20.0 * c[5]))
+    _eval_segment(coeffs, i, tau, q, v, a)
     return q, v, a, i
 
 

@@ -250,6 +250,19 @@ def hold_trajectory(joints: Sequence[str], q: np.ndarray, stamp_ns: int) -> Traj
 
 
 @njit(cache=True)
+def _eval_segment(coeffs: np.ndarray, i: int, tau: float, q: np.ndarray, v: np.ndarray,
+                  a: np.ndarray) -> None:
+    """q, q̇, q̈ of segment ``i``'s quintics (coefficients ``coeffs[i]``, shape (n, 6), in
+    powers of the time into the segment) at ``tau`` s into it, written into q, v, a (n,)."""
+    for j in range(q.shape[0]):
+        c = coeffs[i, j]
+        q[j] = c[0] + tau * (c[1] + tau * (c[2] + tau * (c[3] + tau * (c[4] + tau * c[5]))))
+        v[j] = c[1] + tau * (2.0 * c[2] + tau * (3.0 * c[3] + tau * (4.0 * c[4]
+                                                                     + tau * 5.0 * c[5])))
+        a[j] = 2.0 * c[2] + tau * (6.0 * c[3] + tau * (12.0 * c[4] + tau * 20.0 * c[5]))
+
+
+@njit(cache=True)
 def _sample_kernel(breaks: np.ndarray, coeffs: np.ndarray, end: np.ndarray, stamp: int,
                    hint: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:
     m = coeffs.shape[0]
@@ -273,12 +286,7 @@ def _sample_kernel(breaks: np.ndarray, coeffs: np.ndarray, end: np.ndarray, stam
         while stamp >= breaks[i + 1]:
             i += 1
         tau = (stamp - breaks[i]) * 1e-9
-    for j in range(n):
-        c = coeffs[i, j]
-        q[j] = c[0] + tau * (c[1] + tau * (c[2] + tau * (c[3] + tau * (c[4] + tau * c[5]))))
-        v[j] = c[1] + tau * (2.0 * c[2] + tau * (3.0 * c[3] + tau * (4.0 * c[4]
-                                                                     + tau * 5.0 * c[5])))
-        a[j] = 2.0 * c[2] + tau * (6.0 * c[3] + tau * (12.0 * c[4] + tau * 20.0 * c[5]))
+    _eval_segment(coeffs, i, tau, q, v, a)
     return q, v, a, i
 
 
