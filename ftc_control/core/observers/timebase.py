@@ -776,10 +776,8 @@ def _update_clock(c: np.ndarray, t: float, per: float, s: float, d: int, j: int)
     d0 = max(1.0, math.floor(c[_MU_D] + 0.5))
     dj = d - j           # ticks from the last sample's tick as it was taken
     e = t - (tr + dj * per)
-    # a wider clip while the gains are large (the first ~256 samples of a lock: the
-    # period is still being learned; afterwards close to the median)
-    clip = CLIP if c[_K] >= 256.0 else 1.0 * CLIP
-    ec = min(max(e, -clip * s), clip * s)
+    # one clip for the whole lock, also while the gains are large (its first ~256 samples)
+    ec = min(max(e, -CLIP * s), CLIP * s)
     kk = c[_K] + 1.0
     alpha = max(ALPHA_MIN, 2.0 * (2.0 * kk - 1.0) / (kk * (kk + 1.0)))
     beta = max(BETA_MIN, 6.0 / (kk * (kk + 1.0)))
