@@ -24,6 +24,7 @@
   <!-- robot models from URDF (ros-jazzy-pinocchio); the Panda scenario's URDF -->
   <exec_depend>pinocchio</exec_depend>
   <exec_depend>example-robot-data</exec_depend>
+  <!-- mujoco: pip (engine: mujoco of plant_simulator), as numba and the bag libraries -->
   <!-- not in rosdep's base keys: installed with pip (see README) -->
   <!-- numba, mcap, mcap-ros2-support, rosbags -->
 

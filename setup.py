@@ -13,12 +13,14 @@ setup(
     data_files=[
         ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
         (f"share/{PACKAGE}", ["package.xml"]),
-        (f"share/{PACKAGE}/config", sorted(glob("config/*.yaml") + glob("config/*.urdf"))),
+        (f"share/{PACKAGE}/config", sorted(glob("config/*.yaml") + glob("config/*.urdf")
+                                           + glob("config/*.xml"))),
+        (f"share/{PACKAGE}/config/two_link_mjcf", sorted(glob("config/two_link_mjcf/*"))),
         (f"share/{PACKAGE}/layouts", sorted(glob("layouts/*.json") + glob("layouts/*.xml"))),
     ],
     install_requires=["setuptools", "numpy", "scipy", "numba", "pyyaml", "matplotlib",
                       "mcap", "mcap-ros2-support", "rosbags", "zstandard", "pin",
-                      "example-robot-data"],
+                      "example-robot-data", "mujoco"],
     extras_require={"test": ["pytest", "mypy"]},
     zip_safe=True,
     maintainer="ftc_control developers",

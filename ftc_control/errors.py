@@ -25,6 +25,10 @@ class FtcInputError(FtcError, ValueError):
     """A measurement or message cannot be used (NaN, wrong length, unknown joint ...)."""
 
 
+class FtcNumericalError(FtcError, ArithmeticError):
+    """A computation left the finite numbers (a diverging integration, a NaN state)."""
+
+
 class FtcBagError(FtcError, OSError):
     """A bag cannot be read or written (missing, truncated, exists already ...)."""
 

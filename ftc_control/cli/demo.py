@@ -32,7 +32,8 @@ from ftc_control.errors import FtcBagError, FtcError
 
 SCENARIOS = ("ftc_state", "oftc1", "oftc2", "fidc")
 #: Scenarios that follow trajectory commands, with the trajectory file each is sent (config/).
-TRAJECTORY_SCENARIOS = {"panda_trajectory": "panda_waypoints.yaml"}
+TRAJECTORY_SCENARIOS = {"panda_trajectory": "panda_waypoints.yaml",
+                        "panda_mujoco": "panda_waypoints.yaml"}
 MODULES = {
     "plant_simulator": "ftc_control.nodes.plant_simulator",
     "velocity_observer": "ftc_control.nodes.velocity_observer",
@@ -76,7 +77,9 @@ def register(sub: Any) -> None:
                    default="all",
                    help="which scenario of config/ to run (default: all: the paper's four, "
                         "compared); panda_trajectory: the Panda following waypoints "
-                        "(config/panda_waypoints.yaml, sent as a JointTrajectory)")
+                        "(config/panda_waypoints.yaml, sent as a JointTrajectory); "
+                        "panda_mujoco: the same on MuJoCo, with drive inertia the controller is "
+                        "not told, wired as ros2_control (Float64MultiArray commands)")
     p.add_argument("--duration", type=float, default=None, metavar="S",
                    help="simulated seconds per scenario (default: 3: the transient and two "
                         "periods of the reference; a trajectory scenario: until 1 s after its "
@@ -206,6 +209,9 @@ class Scenario:
         self.obs, self.ctl, self.plant = (f"{name}.velocity_observer", f"{name}.ftc_controller",
                                           f"{name}.plant_simulator")
         sc = load_scenario_with(params)
+        command = str(sc.params["plant_simulator"]["command_topic"])
+        if command and ns and command.startswith("/"):   # an absolute topic, per scenario
+            self.ros += ["-r", f"{command}:={ns}{command}"]
         self.edges = {f"{ns}/velocity_observer/joint_states": ["bag_recorder"],
                       f"{ns}/ftc_controller/torque": ["bag_recorder"],
                       f"{ns}/ftc_controller/reference": ["bag_recorder"]}
@@ -213,6 +219,9 @@ class Scenario:
             self.edges[f"{ns}/velocity_observer/joint_states"].append("ftc_controller")
         if sc.params["velocity_observer"]["observer_type"] != "model_free":
             self.edges[f"{ns}/ftc_controller/torque"].append("velocity_observer")
+        if command:   # ros2_control's interface: the plant's torque input
+            topic = f"{ns}{command}" if command.startswith("/") else f"{ns}/{command}"
+            self.edges[topic] = ["bag_recorder"]
         if trajectory:
             self.edges[f"{ns}/ftc_controller/joint_trajectory"] = ["bag_recorder",
                                                                   "ftc_controller"]

@@ -12,8 +12,7 @@ import yaml
 
 from ftc_control.core.simulation.scenario import (apply_overrides, parse_scenario, read_params_file)
 from ftc_control.core.tuning.gains import Bounds, Design, Options, bounds_from_scenario, \
-    check_in_simulation, tune, \
-    tuned_document
+    check_in_simulation, tolerated_armature, tune, tuned_document
 from ftc_control.errors import FtcParameterError
 
 
@@ -44,6 +43,15 @@ def register(sub: Any) -> None:
                    help="bounds on the eigenvalues of M(q)^-1 M0(q) (model error as an inertia "
                         "ratio range; default: the scenario's plant against its nominal model "
                         "over the positions the run visits)")
+    b.add_argument("--armature", nargs=2, type=float, metavar=("LOW", "HIGH"),
+                   help="the plant's rotor inertia (reflected drive inertia, kg·m², every joint) "
+                        "is unknown in [LOW, HIGH]: the inertia ratio bound covers that range, "
+                        "and the nominal model gets the rotor inertia that centres it "
+                        "(--nominal-armature to choose it); e.g. --armature 0 0.3")
+    b.add_argument("--nominal-armature", nargs="+", type=float, metavar="KGM2",
+                   help="with --armature: the controller's and observer's nominal rotor "
+                        "inertia (one value: every joint; default: the geometric centre of the "
+                        "range per joint)")
     b.add_argument("--torque", nargs="+", type=float, metavar="NM",
                    help="bound on the torque error |h0 - h + τ_d| per joint, N·m (one value: "
                         "every joint; default: the scenario's disturbance amplitude plus the "
@@ -148,6 +156,12 @@ def _header(design: Design, bounds: Bounds, src: str, command: str) -> str:
              "Conditions (all hold):" if design.ok else "Conditions (NOT all hold):"]
     for c in design.conditions:
         lines.append(f"  {c.name}: margin {', '.join(f'{100 * m:+.1f} %' for m in np.atleast_1d(c.margin))}")
+    if "tolerated" in design.derived:
+        g_lo, g_hi = design.derived["tolerated"]
+        lines.append(f"Tolerated by these conditions: eig(M^-1 M0) in [{g_lo:.4g}, {g_hi:.4g}]")
+        a = design.derived.get("tolerated_armature")
+        if a is not None and np.isfinite(a[0]):
+            lines.append(f"  plant rotor inertia (every joint) from {a[0]:.4g} to {a[1]:.4g} kg·m²")
     lines.append("See docs/implicit.md for the rules.")
     return "".join(f"# {ln}\n" for ln in lines)
 
@@ -163,9 +177,13 @@ def run(args: argparse.Namespace) -> int:
     if args.set:
         doc = apply_overrides(doc, list(args.set))
     sc = parse_scenario(doc, args.params)
+    if args.nominal_armature and not args.armature:
+        raise FtcParameterError("--nominal-armature", "goes with --armature LOW HIGH")
     bounds = bounds_from_scenario(
         sc, torque=args.torque, rate_hz=args.rate, delay=args.delay,
-        inertia_ratio=tuple(args.inertia_ratio) if args.inertia_ratio else None)
+        inertia_ratio=tuple(args.inertia_ratio) if args.inertia_ratio else None,
+        armature=tuple(args.armature) if args.armature else None,
+        nominal_armature=args.nominal_armature)
     options = Options(args.k3_margin, args.observer_margin, args.radius_max, args.damping,
                       args.accuracy, args.velocity_accuracy)
     if args.rate is not None:
@@ -178,6 +196,21 @@ def run(args: argparse.Namespace) -> int:
         design = check_in_simulation(doc, design, bounds, path=str(args.params),
                                      duration=args.verify_duration)
     report(design, bounds, list(sc.params["ftc_controller"]["joints"]), sys.stdout)
+    tolerated = design.derived.get("tolerated")
+    if tolerated is not None:
+        g_lo, g_hi = tolerated
+        print(f"tolerated (by the conditions above, with these gains)\n"
+              f"  eig(M^-1 M0) in [{g_lo:.4g}, {g_hi:.4g}]: below, Remark 4 (k3 > d) fails; "
+              f"above, the sampled loop's radius reaches 1")
+        nom = (bounds.nominal_armature if bounds.nominal_armature is not None
+               else sc.params["ftc_controller"]["nominal_model.armature"])
+        a_lo, a_hi = tolerated_armature(sc, nom, tolerated)
+        if np.isfinite(a_lo):
+            print(f"  plant rotor inertia (every joint, the plant's other errors kept) from "
+                  f"{a_lo:.4g} to {a_hi:.4g} kg·m²")
+        else:
+            print("  no plant rotor inertia keeps eig(M^-1 M0) in that range")
+        design.derived["tolerated_armature"] = (a_lo, a_hi)
     name = args.name or f"{sc.name}_tuned"
     tuned = tuned_document(doc, design, scenario=name)
     parse_scenario(tuned, out)   # the written file must load

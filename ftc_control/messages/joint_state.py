@@ -49,6 +49,7 @@ __all__ = [
     "encode_clock",
     "encode_clocks",
     "encode_float64_multi_array",
+    "decode_float64_multi_array",
     "ns_to_stamp",
     "stamp_to_ns",
 ]
@@ -292,6 +293,61 @@ def encode_float64_multi_array(values: ArrayLike) -> bytes:
         return head
     # the data count ends at absolute 16 (relative 12): 4 bytes of padding to 8
     return head + b"\x00\x00\x00\x00" + arr.tobytes()
+
+
+def decode_float64_multi_array(data: bytes | bytearray | memoryview) -> NDArray[np.float64]:
+    """The ``data`` field of a serialized ``std_msgs/msg/Float64MultiArray``.
+
+    The layout (``dim`` labels, sizes, strides and ``data_offset``) is read past, as
+    ros2_control's forward command controllers ignore it too.
+
+    Parameters
+    ----------
+    data : bytes
+        The CDR message, encapsulation header first (little or big endian is refused
+        unless little: every DDS vendor here writes little endian).
+
+    Returns
+    -------
+    ndarray of float64, shape (m,)
+        A read-only view of the message's values.
+
+    Raises
+    ------
+    FtcInputError
+        For a truncated or malformed message, naming the field.
+    """
+    buf = bytes(data)
+    end = len(buf)
+    if end < 8 or buf[:2] != ENCAPSULATION_LE[:2]:
+        raise FtcInputError(f"Float64MultiArray CDR: expected a little-endian CDR message of "
+                            f"at least 8 bytes, got {end} bytes starting {buf[:4].hex()}")
+    pos = 4
+    (ndim,) = _U32.unpack_from(buf, pos)
+    pos += 4
+    if ndim > (end - pos) // 12:
+        raise FtcInputError(f"Float64MultiArray CDR: layout.dim claims {ndim} entries, "
+                            f"only {end - pos} bytes remain")
+    for i in range(ndim):
+        try:
+            _, pos = _read_string(buf, pos, end, f"layout.dim[{i}].label")
+        except FtcInputError as exc:
+            raise FtcInputError(str(exc).replace("JointState CDR", "Float64MultiArray CDR")) \
+                from None
+        pos += _pad(pos, 4)
+        if pos + 8 > end:
+            raise FtcInputError(f"Float64MultiArray CDR: truncated in layout.dim[{i}]")
+        pos += 8                                   # size, stride (uint32 each)
+    pos += _pad(pos, 4)
+    if pos + 4 > end:
+        raise FtcInputError("Float64MultiArray CDR: truncated before layout.data_offset")
+    pos += 4                                       # data_offset
+    try:
+        values, _ = _read_f64_seq(buf, pos, end, "data")
+    except FtcInputError as exc:
+        raise FtcInputError(str(exc).replace("JointState CDR", "Float64MultiArray CDR")) \
+            from None
+    return values
 
 
 # --------------------------------------------------------------------------- batches

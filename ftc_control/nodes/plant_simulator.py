@@ -48,14 +48,15 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
-from ftc_control.core.simulation.scenario import wait_for_nodes
+from ftc_control.core.simulation.scenario import hardware_joints, wait_for_nodes
 from ftc_control.core.simulation.closed_loop import (Plant, PlantState, safe_stop_torque,
                                                      stamp_seconds)
 from ftc_control.errors import FtcInputError
 from ftc_control.nodes.common import (PUBLISH, Throttle, all_finite, bind_parameters,
                                       loop_input_qos)
-from ftc_control.messages.joint_state import (JointSelector, JointStateEncoder, decode_joint_state,
-                                           encode_clock, encode_float64_multi_array)
+from ftc_control.messages.joint_state import (JointSelector, JointStateEncoder,
+                                              decode_float64_multi_array, decode_joint_state,
+                                              encode_clock, encode_float64_multi_array)
 from ftc_control.nodes.runtime import STOP_DEADLINE, run_node
 
 RESEND_PERIOD = 0.2
@@ -78,6 +79,19 @@ class PlantSimulator(Node):
         self.selector = JointSelector(self.joints)
         self.encoder = JointStateEncoder(self.joints)
         self.warn = Throttle(self)
+        for note in getattr(self.plant.arm, "notes", ()):   # engine mujoco: what was done
+            self.get_logger().info(f"plant_simulator: {note}")
+        # ros2_control's topic interface: Float64MultiArray commands, every hardware joint
+        # in /joint_states (position, velocity, effort), as joint_state_broadcaster does
+        self.command_topic = str(self.p["command_topic"])
+        self.refusals = Throttle(self, period=1e12)    # each kind of bad command logged once
+        self.refused = 0
+        self.hardware = hardware_joints(self.p, self.plant.arm)
+        self.hw_names = [name for name, _ in self.hardware]
+        self.hw_index = np.array([self.hw_names.index(j) for j in self.joints], dtype=np.intp)
+        self.hw_position = np.array([0.0 if v is None else v for _, v in self.hardware])
+        self.hw_encoder = JointStateEncoder(self.hw_names)
+        self.last_good = np.zeros(len(self.joints))
         self.empty = np.empty(0)
         self.state: PlantState = self.plant.init()
         # one step on a copy, discarded: numba loads the integrator now, not at the first torque
@@ -95,9 +109,14 @@ class PlantSimulator(Node):
         self.pub_js = self.create_publisher(JointState, "joint_states", PUBLISH)
         self.pub_gt = self.create_publisher(JointState, "plant/ground_truth", PUBLISH)
         self.pub_clock = self.create_publisher(Clock, "/clock", PUBLISH) if self.lockstep else None
-        self.sub_tau = self.create_subscription(
-            JointState, "ftc_controller/torque", self._on_torque,
-            loop_input_qos(self.p["timing_mode"]), raw=True)
+        if self.command_topic:
+            self.sub_tau = self.create_subscription(
+                Float64MultiArray, self.command_topic, self._on_command,
+                loop_input_qos(self.p["timing_mode"]), raw=True)
+        else:
+            self.sub_tau = self.create_subscription(
+                JointState, "ftc_controller/torque", self._on_torque,
+                loop_input_qos(self.p["timing_mode"]), raw=True)
         self.wait_for = wait_for_nodes(self.p["wait_for_nodes"])   # read-only parameter
         self.started = False
         self.seen_since: float | None = None
@@ -125,9 +144,14 @@ class PlantSimulator(Node):
             self.period_s = stamp_seconds(self.plant.period_ns)
             self.timer = self.create_timer(self.period_s, self._tick)
             self.create_timer(1.0, self._publish_latency)
+        engine = ("MuJoCo" if self.p["engine"] == "mujoco"
+                  else f"{self.plant.substeps} RK4 substeps")
+        command = (f"Float64MultiArray commands on {self.sub_tau.topic_name} (held between "
+                   "commands)" if self.command_topic else "torques on "
+                   f"{self.sub_tau.topic_name}")
         self.get_logger().info(
             f"plant_simulator: {self.p['scenario']}, {self.p['timing_mode']} at "
-            f"{self.p['rate_hz']:g} Hz, {self.plant.substeps} RK4 substeps, joints {self.joints}")
+            f"{self.p['rate_hz']:g} Hz, {engine}, joints {self.joints}, {command}")
         if self._ready():
             self._publish_state()
 
@@ -184,7 +208,16 @@ class PlantSimulator(Node):
         if len(self.published_wall) > 64:
             self.published_wall.pop(next(iter(self.published_wall)))
         # the measurement first: it starts the critical path of the loop
-        self.last_js = self.encoder.encode(s, q_meas, vel, eff)
+        if self.command_topic:   # joint_state_broadcaster: every joint, every field
+            pos = self.hw_position.copy()
+            pos[self.hw_index] = q_meas
+            v_all = np.zeros(len(self.hw_names))
+            v_all[self.hw_index] = st.v
+            e_all = np.zeros(len(self.hw_names))
+            e_all[self.hw_index] = self.applied
+            self.last_js = self.hw_encoder.encode(s, pos, v_all, e_all)
+        else:
+            self.last_js = self.encoder.encode(s, q_meas, vel, eff)
         self.last_sent = time.monotonic()
         self.pub_js.publish(self.last_js)
         if self.pub_clock is not None:
@@ -229,11 +262,44 @@ class PlantSimulator(Node):
             return None
         return msg.stamp_ns, np.array(tau, dtype=float)
 
+    def _decode_command(self, data: bytes) -> np.ndarray:
+        """A Float64MultiArray command, or the last good one when it is refused (wrong
+        length, not finite, malformed): each kind logged once, as a driver refuses it."""
+        n = len(self.joints)
+        try:
+            tau = decode_float64_multi_array(data)
+        except FtcInputError as exc:
+            return self._refuse(f"malformed command ({exc})")
+        if tau.shape[0] != n:
+            return self._refuse(f"a command of {tau.shape[0]} values (expected {n}, one per "
+                                f"joint in the order of joints)")
+        if not all_finite(tau):
+            return self._refuse("a command with non-finite values")
+        self.last_good = np.array(tau, dtype=float)
+        return self.last_good
+
+    def _refuse(self, what: str) -> np.ndarray:
+        self.refused += 1
+        self.refusals.warn("command", f"plant_simulator: refused {what} on "
+                                      f"{self.sub_tau.topic_name}: holding the last good "
+                                      "command (this kind is logged once)")
+        return self.last_good
+
+    def _on_command(self, data: bytes) -> None:
+        """ros2_control's interface: a command carries no stamp, so it answers the newest
+        sample (lockstep: the one the loop waits on; realtime: applied from its arrival)."""
+        if self.done:
+            return
+        tau = self._decode_command(data)
+        self._take(self.state.stamp_ns, tau)
+
     def _on_torque(self, data: bytes) -> None:
         got = self._decode_torque(data)
         if got is None or self.done:
             return
-        stamp, tau = got
+        self._take(*got)
+
+    def _take(self, stamp: int, tau: np.ndarray) -> None:
         if stamp > self.state.stamp_ns:
             self.warn.warn("future", f"ignoring torque stamped {stamp * 1e-9:.9g} s: it answers "
                                      f"no sample published yet (newest "
@@ -394,6 +460,10 @@ class PlantSimulator(Node):
 
     def before_shutdown(self) -> None:
         """Log the loop statistics of a realtime run (once)."""
+        if self.refused and not getattr(self, "_said_refused", False):
+            self._said_refused = True
+            self.get_logger().info(f"plant_simulator: {self.refused} commands refused (the "
+                                   "last good one held each time)")
         if not self.lockstep and not getattr(self, "_logged", False):
             self._logged = True
             s = self.latency_stats()

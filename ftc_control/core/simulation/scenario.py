@@ -129,8 +129,34 @@ SHARED = [
               "two-link model of (49) is horizontal and has none", length=3, read_only=True),
 ]
 
+ENGINES = ("native", "mujoco")
+MUJOCO_INTEGRATORS = ("file", "Euler", "RK4", "implicit", "implicitfast")
+
 PLANT = SHARED + _model_rows("model", PAPER_ACTUAL, "actual plant") + [
-    ParamSpec("substeps", "int", 10, "RK4 substeps per control period", low=1, high=10000,
+    ParamSpec("engine", "string", "native",
+              "what integrates the plant: native (this package's RK4 on its rigid-body kernels) "
+              "or mujoco (MuJoCo, from mjcf_path or the URDF; docs/robots.md)",
+              choices=ENGINES, read_only=True),
+    ParamSpec("mjcf_path", "string", "",
+              "engine mujoco: an MJCF file that is the plant's model (package://, absolute, or "
+              "relative to the params file); its joints are matched to joints by name. Empty: "
+              "MuJoCo builds the model from urdf_path / robot_description", read_only=True),
+    ParamSpec("mujoco.timestep", "double", 0.0,
+              "engine mujoco: 0: period / substeps; > 0: this step (s), a whole number of them "
+              "per period; -1: the MJCF's own <option timestep>", low=-1.0, read_only=True),
+    ParamSpec("mujoco.integrator", "string", "file",
+              "engine mujoco: file (the model file's own; a URDF: MuJoCo's default Euler), "
+              "Euler, RK4, implicit or implicitfast", choices=MUJOCO_INTEGRATORS,
+              read_only=True),
+    ParamSpec("command_topic", "string", "",
+              "if set, the torque input is std_msgs/Float64MultiArray on this topic, ordered by "
+              "joints, as ros2_control's effort_controllers/JointGroupEffortController takes "
+              "it (e.g. /effort_controller/commands), held between commands; /joint_states "
+              "then carries every hardware joint with position, velocity and effort, as "
+              "joint_state_broadcaster publishes them. Empty: JointState on "
+              "ftc_controller/torque", read_only=True),
+    ParamSpec("substeps", "int", 10, "integration steps per control period (native: RK4; "
+              "mujoco: MuJoCo steps when mujoco.timestep is 0)", low=1, high=10000,
               read_only=True),
     ParamSpec("initial_position", "double_array", [0.2, 0.2], "q(0) (rad)", length=_J,
               read_only=True),
@@ -387,6 +413,8 @@ def validate_node(node: str, values: Mapping[str, Any],
     values = dict(values)
     if values.get("urdf_path"):
         values["urdf_path"] = _resolved_urdf_path(values["urdf_path"], base_dirs)
+    if node == "plant_simulator" and values.get("mjcf_path"):
+        values["mjcf_path"] = _resolved_mjcf_path(values["mjcf_path"], base_dirs)
     for name, default in urdf_defaults(node, values).items():
         values.setdefault(name, default)
     joints_spec = next(s for s in table if s.name == "joints")
@@ -403,6 +431,13 @@ def _resolved_urdf_path(value: Any, base_dirs: Sequence[Path | str]) -> Any:
     if not isinstance(value, str):
         return value   # the table's check names the wrong type
     return str(resolve_urdf_path(value, base_dirs))
+
+
+def _resolved_mjcf_path(value: Any, base_dirs: Sequence[Path | str]) -> Any:
+    from ftc_control.core.dynamics.mujoco_model import resolve_mjcf_path
+    if not isinstance(value, str):
+        return value
+    return str(resolve_mjcf_path(value, base_dirs))
 
 
 def uses_urdf(p: Mapping[str, Any]) -> bool:
@@ -428,6 +463,8 @@ def urdf_defaults(node: str, values: Mapping[str, Any]) -> dict[str, Any]:
     friction the plant should use; ``<dynamics>`` is not read).
     """
     if not uses_urdf(values):
+        if values.get("mjcf_path") and node == "plant_simulator":
+            return _mjcf_defaults(values)
         return {}
     from ftc_control.core.dynamics.urdf import UrdfDocument, movable_joints
     text, source, what = _urdf_text(values)
@@ -448,6 +485,16 @@ def urdf_defaults(node: str, values: Mapping[str, Any]) -> dict[str, Any]:
         fallback = next(s for s in TABLES[node] if s.name == "max_effort").default[0]
         out["max_effort"] = [e if math.isfinite(e) else fallback for e in eff]
     return out
+
+
+def _mjcf_defaults(values: Mapping[str, Any]) -> dict[str, Any]:
+    """A plant on an MJCF without a URDF: joints given (or none: the table names it), and
+    friction, rotor inertia and offset 0 per joint (the file's own terms stay)."""
+    joints = values.get("joints")
+    if not isinstance(joints, (list, tuple)) or not all(isinstance(j, str) for j in joints):
+        return {}
+    return {f"model.{kind}": [0.0] * len(joints)
+            for kind in ("viscous_friction", "coulomb_friction", "armature", "torque_offset")}
 
 
 def _arm(p: Mapping[str, Any], prefix: str) -> TwoLinkArm:
@@ -500,12 +547,43 @@ def model_changes(p: Mapping[str, Any], prefix: str) -> Any:
 
 def model_of(p: Mapping[str, Any], prefix: str) -> Any:
     """The robot model of a checked parameter set: the plant's (``model``) or the controller's
-    and observer's (``nominal_model``): a URDF model with its changes, or the two-link arm."""
+    and observer's (``nominal_model``): a URDF model with its changes, or the two-link arm;
+    the plant's on MuJoCo with ``engine: mujoco``."""
+    if prefix == "model" and p.get("engine", "native") == "mujoco":
+        return mujoco_plant_of(p)
+    if p.get("mjcf_path"):
+        raise FtcParameterError("mjcf_path", f"an MJCF model needs engine 'mujoco', got "
+                                             f"{p.get('engine', 'native')!r}")
     if not uses_urdf(p):
         return _arm(p, prefix)
     text, source, what = _urdf_text(p)
     return _cached_urdf_model(text, source, tuple(p["joints"]), model_changes(p, prefix),
                               tuple(float(g) for g in p["gravity"]), what)
+
+
+def mujoco_plant_of(p: Mapping[str, Any]) -> Any:
+    """The plant's :class:`~ftc_control.core.dynamics.mujoco_model.MujocoArm` of a checked
+    plant_simulator set (``engine: mujoco``): from ``mjcf_path``, else from the URDF."""
+    from ftc_control.core.dynamics.mujoco_model import MujocoSettings
+    mjcf = p.get("mjcf_path", "")
+    urdf = _urdf_text(p) if (not mjcf and uses_urdf(p)) else None
+    stamp = Path(mjcf).stat().st_mtime_ns if mjcf else 0
+    settings = MujocoSettings(period=1.0 / float(p["rate_hz"]), substeps=int(p["substeps"]),
+                              timestep=float(p["mujoco.timestep"]),
+                              integrator=str(p["mujoco.integrator"]))
+    return _cached_mujoco_model(mjcf, stamp, urdf, tuple(p["joints"]),
+                                model_changes(p, "model"),
+                                tuple(float(g) for g in p["gravity"]), settings)
+
+
+@functools.lru_cache(maxsize=16)
+def _cached_mujoco_model(mjcf: str, stamp: int, urdf: tuple[str, str, str] | None,
+                         joints: tuple[str, ...], changes: Any, gravity: tuple[float, ...],
+                         settings: Any) -> Any:
+    # the model's MjData is a workspace: every integrate sets the whole state it reads
+    from ftc_control.core.dynamics.mujoco_model import build_mujoco_model
+    return build_mujoco_model(joints=joints, changes=changes, settings=settings,
+                              gravity=gravity, urdf=urdf, mjcf_path=mjcf)
 
 
 @functools.lru_cache(maxsize=32)
@@ -523,7 +601,7 @@ def _check_limits(model: Any, name: str, low: np.ndarray, high: np.ndarray,
     for i, joint in enumerate(model.joints):
         if low[i] < model.lower[i] - 1e-12 or high[i] > model.upper[i] + 1e-12:
             raise FtcParameterError(name, f"joint {joint}: [{low[i]:.4g}, {high[i]:.4g}] rad "
-                                          f"leaves the URDF's limits [{model.lower[i]:.4g}, "
+                                          f"leaves the model's joint limits [{model.lower[i]:.4g}, "
                                           f"{model.upper[i]:.4g}] rad")
         if vel is not None and vel[i] > model.velocity_limit[i] + 1e-12:
             raise FtcParameterError(name, f"joint {joint}: peak speed {vel[i]:.4g} rad/s exceeds "
@@ -626,6 +704,37 @@ def reference_of(p: Mapping[str, Any]) -> SineReference:
                          p["reference.phase"], p["reference.offset"])
 
 
+def hardware_joints(p: Mapping[str, Any], arm: Any) -> list[tuple[str, float | None]]:
+    """Every joint a driver of this plant reports (ros2_control's ``/joint_states``), in the
+    model's order: the scenario's (None) and the others with the position the plant holds
+    them at (a MuJoCo model's held joints; a URDF's other movable joints at 0 or the limit
+    nearest to it, where the native plant locks them).
+
+    Parameters
+    ----------
+    p : mapping
+        A checked plant_simulator parameter set.
+    arm : PlantModel
+        Its model (``build_node_objects(...)["plant"]``).
+    """
+    hw = getattr(arm, "hardware", None)
+    if hw is not None:
+        return list(hw)
+    joints = list(p["joints"])
+    if not uses_urdf(p):
+        return [(j, None) for j in joints]
+    from ftc_control.core.dynamics.urdf import UrdfDocument
+    text, source, what = _urdf_text(p)
+    out: list[tuple[str, float | None]] = []
+    for name, info in UrdfDocument(text, source, what).joints.items():
+        if name in joints:
+            out.append((name, None))
+        else:
+            lo, hi = info.lower, info.upper
+            out.append((name, min(max(0.0, lo), hi) if lo <= hi else 0.0))
+    return out
+
+
 PLANT_TOPICS = ("joint_states", "plant/ground_truth", "clock")
 
 
@@ -673,7 +782,7 @@ def build_node_objects(node: str, p: Mapping[str, Any]) -> dict[str, Any]:
                                                      f"{p['command_delay']} with "
                                                      f"{p['timing_mode']!r}")
         plant = model_of(p, "model")
-        if uses_urdf(p):
+        if uses_urdf(p) or p["engine"] == "mujoco":
             q0 = np.asarray(p["initial_position"], dtype=float)
             _check_limits(plant, "initial_position", q0, q0)
         return {"plant": plant, "wait_for": wait_for_nodes(p["wait_for_nodes"])}

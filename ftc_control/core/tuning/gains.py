@@ -92,6 +92,9 @@ class Bounds:
         Periods between a sample and the torque that answers it, >= 0.
     sources : dict
         Where each bound came from, for the printout.
+    nominal_armature : ndarray, shape (n,), optional
+        The rotor inertia the nominal model must carry for ``inertia_ratio`` to hold (a
+        bound stated as a rotor inertia range; written into the tuned file).
     """
 
     torque: np.ndarray
@@ -99,6 +102,7 @@ class Bounds:
     rate_hz: float
     delay: int
     sources: dict[str, str] = field(default_factory=dict)
+    nominal_armature: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         t = np.asarray(self.torque, dtype=float)
@@ -248,24 +252,110 @@ def workspace_box(sc: ScenarioFile, margin: float = 0.05) -> tuple[np.ndarray, n
     return np.minimum(off - amp, q0) - widen, np.maximum(off + amp, q0) + widen
 
 
+def _with(p: Mapping[str, Any], **values: Any) -> dict[str, Any]:
+    out = dict(p)
+    out.update({k.replace("__", "."): v for k, v in values.items()})
+    return out
+
+
+def joint_inertia(model: RobotModel, q_points: np.ndarray) -> np.ndarray:
+    """Per joint, the median over ``q_points`` of the diagonal of M(q) (kg·m²): the inertia
+    a joint's drive sees of the links it moves."""
+    return np.median(np.array([np.diag(model.mass(q)) for q in q_points]), axis=0)
+
+
+def centred_armature(link_inertia: np.ndarray, low: np.ndarray, high: np.ndarray
+                     ) -> np.ndarray:
+    """The rotor inertia a nominal model should carry for a plant whose rotor inertia is
+    anywhere in ``[low, high]``: per joint the geometric centre ``sqrt((D + low)(D + high)) - D``
+    (D the link inertia the joint moves), so that the plant's joint inertia is at most the
+    same factor heavier or lighter than the model's either way, and the inertia ratio range
+    ``[γ_min, γ_max]`` of M^-1 M0 is as narrow (``γ_min γ_max ≈ 1``) as it can be.
+
+    Parameters
+    ----------
+    link_inertia : ndarray, shape (n,)
+        D (kg·m²), e.g. :func:`joint_inertia` of the model without rotors.
+    low, high : ndarray, shape (n,)
+        The plant's rotor inertia range (kg·m²), 0 <= low <= high.
+    """
+    d = np.asarray(link_inertia, float)
+    return np.sqrt((d + low) * (d + high)) - d
+
+
+def armature_ratio_range(sc: ScenarioFile, low: np.ndarray, high: np.ndarray,
+                         nominal_armature: np.ndarray, q_points: np.ndarray
+                         ) -> tuple[float, float]:
+    """Extreme eigenvalues of M^-1 M0 over ``q_points`` for every plant rotor inertia in
+    ``[low, high]``, the nominal model carrying ``nominal_armature``.
+
+    M(q) grows with the plant's rotor inertia (in the order of symmetric matrices), so the
+    eigenvalues of M^-1 M0 fall as it grows: the extremes are at ``low`` (γ_max) and ``high``
+    (γ_min), the plant's other model errors (payload, friction) included.
+    """
+    pp, pc = sc.params["plant_simulator"], sc.params["ftc_controller"]
+    nominal = build_node_objects("ftc_controller", _with(
+        pc, nominal_model__armature=[float(x) for x in nominal_armature]))["nominal"]
+    lo_plant = build_node_objects("plant_simulator", _with(
+        pp, model__armature=[float(x) for x in low]))["plant"]
+    hi_plant = build_node_objects("plant_simulator", _with(
+        pp, model__armature=[float(x) for x in high]))["plant"]
+    return ratio_range(hi_plant, nominal, q_points)[0], ratio_range(lo_plant, nominal, q_points)[1]
+
+
 def bounds_from_scenario(sc: ScenarioFile, *, torque: Sequence[float] | None = None,
                          inertia_ratio: tuple[float, float] | None = None,
-                         rate_hz: float | None = None, delay: int = 1) -> Bounds:
+                         rate_hz: float | None = None, delay: int = 1,
+                         armature: tuple[Sequence[float], Sequence[float]] | None = None,
+                         nominal_armature: Sequence[float] | None = None) -> Bounds:
     """Bounds for :func:`tune`: the given ones, the rest from the scenario's plant section.
 
     The scenario states the plant the nominal model stands for (Section 5: actual and
     estimated parameters), so the defaults are its inertia ratio over the positions the
     run visits (:func:`workspace_box`) and its torque error along the reference (the
     disturbance amplitude plus ``|h - h0|`` at ``(q_d, q̇_d)``). Explicit values replace them.
+
+    ``armature = (low, high)`` states that the plant's rotor inertia (per joint, kg·m²) is
+    unknown inside that range: the inertia ratio bound then covers the whole range
+    (:func:`armature_ratio_range`), with the nominal model carrying ``nominal_armature``
+    (default: :func:`centred_armature`), which the returned bounds hold in
+    ``Bounds.nominal_armature`` for the tuned file.
     """
     pc = sc.params["ftc_controller"]
     pp = sc.params["plant_simulator"]
+    chosen_armature: np.ndarray | None = None
+    if armature is not None:
+        n = len(pc["joints"])
+        low, high = (np.broadcast_to(np.asarray(a, float), (n,)).copy() for a in armature)
+        if not (np.all(np.isfinite(low)) and np.all(np.isfinite(high)) and np.all(low >= 0)
+                and np.all(high >= low)):
+            raise FtcParameterError("armature bound", f"expected 0 <= low <= high per joint "
+                                                      f"(kg·m²), got {low.tolist()} .. "
+                                                      f"{high.tolist()}")
+        lo_q, hi_q = workspace_box(sc)
+        pts_a = _sample_box(lo_q, hi_q, 200)
+        bare = build_node_objects("ftc_controller", _with(
+            pc, nominal_model__armature=[0.0] * n))["nominal"]
+        if nominal_armature is None:
+            chosen_armature = centred_armature(joint_inertia(bare, pts_a), low, high)
+        else:
+            chosen_armature = np.broadcast_to(np.asarray(nominal_armature, float), (n,)).copy()
+        pc = _with(pc, nominal_model__armature=[float(x) for x in chosen_armature])
+        if inertia_ratio is None:
+            inertia_ratio = armature_ratio_range(sc, low, high, chosen_armature, pts_a)
     nominal = build_node_objects("ftc_controller", pc)["nominal"]
     plant = build_node_objects("plant_simulator", pp)["plant"]
     ref: SineReference = build_node_objects("ftc_controller", pc)["reference"]
     sources: dict[str, str] = {}
     n = len(pc["joints"])
-    if inertia_ratio is None:
+    if armature is not None and chosen_armature is not None:
+        low, high = (np.broadcast_to(np.asarray(a, float), (n,)) for a in armature)
+        sources["inertia_ratio"] = (
+            f"eigenvalues of M^-1 M0 for plant rotor inertias {_fmt(low)} .. {_fmt(high)} "
+            f"kg·m² against a nominal rotor inertia of {_fmt(chosen_armature)} kg·m² "
+            f"({'given' if nominal_armature is not None else 'the geometric centre per joint'})"
+            if inertia_ratio is not None else "given")
+    elif inertia_ratio is None:
         lo, hi = workspace_box(sc)
         pts = np.vstack([_sample_box(lo, hi, 600), np.array([s[0] for s in _reference_samples(ref)])])
         inertia_ratio = ratio_range(plant, nominal, pts)
@@ -296,7 +386,15 @@ def bounds_from_scenario(sc: ScenarioFile, *, torque: Sequence[float] | None = N
     if tq.shape != (n,):
         raise FtcParameterError("torque bound", f"expected one value per joint ({n}), got "
                                                 f"{tq.size}: {tq.tolist()!r}")
-    return Bounds(tq, tuple(inertia_ratio), float(rate_hz), int(delay), sources)  # type: ignore[arg-type]
+    return Bounds(tq, tuple(inertia_ratio), float(rate_hz), int(delay), sources,  # type: ignore[arg-type]
+                  nominal_armature=chosen_armature)
+
+
+def _fmt(x: Any) -> str:
+    arr = np.atleast_1d(np.asarray(x, float))
+    if arr.size and np.all(arr == arr[0]):
+        return f"{arr[0]:.4g}"
+    return "[" + ", ".join(f"{v:.4g}" for v in arr) + "]"
 
 
 def uncertainty_bound(nominal: RobotModel, ref: SineReference, bounds: Bounds
@@ -434,6 +532,11 @@ def tune(sc: ScenarioFile, bounds: Bounds, options: Options = Options()) -> Desi
     pc = sc.params["ftc_controller"]
     po = sc.params["velocity_observer"]
     n = len(pc["joints"])
+    if bounds.nominal_armature is not None:   # the bound holds for this nominal rotor inertia
+        arm = [float(x) for x in bounds.nominal_armature]
+        pc = _with(pc, nominal_model__armature=arm)
+        if "nominal_model.armature" in po:
+            po = _with(po, nominal_model__armature=arm)
     if bounds.torque.shape != (n,):
         raise FtcParameterError("torque bound", f"expected {n} values, got {bounds.torque.size}")
     cobj = build_node_objects("ftc_controller", pc)
@@ -583,7 +686,105 @@ def tune(sc: ScenarioFile, bounds: Bounds, options: Options = Options()) -> Desi
     else:
         notes.append("observer_type model_free uses no model: it is left as it is "
                      "(ftc tune-observer chooses its gains from a log)")
+    if bounds.nominal_armature is not None:
+        arm = [float(x) for x in bounds.nominal_armature]
+        ctl["nominal_model.armature"] = arm
+        if po["observer_type"] in ("finite_time", "sliding_mode") or po["kalman.model_input"]:
+            obs["nominal_model.armature"] = arm
+        notes.append(f"nominal rotor inertia {_fmt(arm)} kg·m² (nominal_model.armature of the "
+                     "controller and the observer): the inertia ratio bound holds for it")
+    if law == "oftc" and "gamma_hat" in derived:
+        derived["tolerated"] = tolerated_ratio(float(derived["gamma_hat"]),
+                                               float(derived["beta"]), k3, parts,
+                                               max(abs(1.0 - 1.0 / lo), abs(1.0 - 1.0 / hi)),
+                                               bounds.delay, uses_observer)
     return Design(ctl, obs, conds, notes, derived)
+
+
+def tolerated_ratio(gamma_hat: float, beta: float, k3: np.ndarray, parts: np.ndarray,
+                    c_design: float, delay: int, half_step: bool) -> tuple[float, float]:
+    """The eigenvalues γ of M^-1 M0 a design tolerates by the conditions it was tuned on.
+
+    Above: the sampled loop (:func:`loop_matrix`, with the disturbance estimate ``β`` and
+    every delay up to ``delay``) stays stable (radius < 1) for ρ = γ/γ̂ up to its crossing.
+    Below: Remark 4, ``k3 > d``, with ``d``'s inertia part growing as ``c = 1/γ - 1``:
+    ``d(c) = (c / c_design) d_inertia + d_torque`` per joint, so ``γ >= 1 / (1 + c_max)``
+    with ``c_max = min_i c_design (k3_i - d_torque_i) / d_inertia_i``.
+
+    Parameters
+    ----------
+    gamma_hat, beta : float
+        The horizon ratio and the disturbance estimate's gain of the design.
+    k3 : ndarray, shape (n,)
+        K3 of the design (rad/s²).
+    parts : ndarray, shape (2, n)
+        :func:`uncertainty_bound`'s inertia and torque parts of ``d`` at ``c_design``.
+    c_design : float
+        The ``c`` of the design's inertia ratio bound.
+    delay : int
+    half_step : bool
+        Velocity from positions.
+
+    Returns
+    -------
+    (γ_low, γ_high)
+    """
+    # upper edge: the first ρ at which the sampled loop's radius reaches 1
+    grid = np.geomspace(1e-3, 4.0, 300)
+    radius = np.array([_worst_radius(np.array([r]), delay, half_step, beta) for r in grid])
+    unstable = np.nonzero(radius >= 1.0)[0]
+    top = unstable[unstable > int(np.argmin(radius))]
+    rho_hi = float(grid[top[0] - 1]) if top.size else float(grid[-1])
+    low_unstable = unstable[unstable < int(np.argmin(radius))]
+    rho_lo = float(grid[low_unstable[-1] + 1]) if low_unstable.size else 0.0
+    k3 = np.asarray(k3, float)
+    d_in, d_tq = np.asarray(parts[0], float), np.asarray(parts[1], float)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        c_max = np.where(d_in > 0, c_design * (k3 - d_tq) / d_in, np.inf)
+    c_lim = float(np.min(c_max))
+    g_remark4 = 1.0 / (1.0 + c_lim) if c_lim > 0 else 1.0
+    return max(g_remark4, rho_lo * gamma_hat), rho_hi * gamma_hat
+
+
+def tolerated_armature(sc: ScenarioFile, nominal_armature: Sequence[float],
+                       gamma_range: tuple[float, float], high: float = 10.0
+                       ) -> tuple[float, float]:
+    """The plant rotor inertia (the same on every joint, kg·m²) whose M^-1 M0 stays inside
+    ``gamma_range`` over the scenario's workspace (the plant's other model errors kept), by
+    bisection: (lowest, highest) tolerated; (nan, nan) if not even one is."""
+    lo_q, hi_q = workspace_box(sc)
+    pts = _sample_box(lo_q, hi_q, 100)
+    n = len(sc.params["ftc_controller"]["joints"])
+    nom = np.asarray(nominal_armature, float)
+
+    def rng(a: float) -> tuple[float, float]:
+        return armature_ratio_range(sc, np.full(n, a), np.full(n, a), nom, pts)
+
+    g_lo, g_hi = gamma_range
+    inside = [a for a in np.geomspace(1e-4, high, 25) if g_lo <= rng(a)[0] and rng(a)[1] <= g_hi]
+    if rng(0.0)[1] <= g_hi and rng(0.0)[0] >= g_lo:
+        inside = [0.0] + inside
+    if not inside:
+        return math.nan, math.nan
+    a0, a1 = min(inside), max(inside)
+    # refine both edges
+    lo_out = 0.0 if a0 == 0.0 else a0 / 1.5
+    for _ in range(20) if a0 > 0 else ():
+        mid = 0.5 * (lo_out + a0)
+        r = rng(mid)
+        if r[1] <= g_hi and r[0] >= g_lo:
+            a0 = mid
+        else:
+            lo_out = mid
+    hi_out = a1 * 1.5
+    for _ in range(20) if a1 < high else ():
+        mid = 0.5 * (a1 + hi_out)
+        r = rng(mid)
+        if r[1] <= g_hi and r[0] >= g_lo:
+            a1 = mid
+        else:
+            hi_out = mid
+    return a0, a1
 
 
 def tuned_document(doc: Mapping[str, Any], design: Design, *, scenario: str | None = None
