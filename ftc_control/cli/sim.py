@@ -98,9 +98,25 @@ def write_sim_bag(result: SimResult, scenario: ScenarioFile, path: Path) -> int:
         measured["velocity"] = result.v
     if pub_eff:
         measured["effort"] = applied
+    pp = scenario.params["plant_simulator"]
+    command_topic = str(pp["command_topic"])
+    names = joints
+    if command_topic:   # ros2_control's interface: every hardware joint, every field
+        from ftc_control.core.simulation.scenario import build_node_objects, hardware_joints
+        hw = hardware_joints(pp, build_node_objects("plant_simulator", pp)["plant"])
+        names = [name for name, _ in hw]
+        idx = [names.index(j) for j in joints]
+        held = np.array([0.0 if v is None else v for _, v in hw])
+        full = {f: np.zeros((stamps.shape[0], len(names))) for f in ("position", "velocity",
+                                                                     "effort")}
+        full["position"][:] = held
+        for f, values in (("position", result.q_meas), ("velocity", result.v),
+                          ("effort", applied)):
+            full[f][:, idx] = values
+        measured = full
     rows = {
         "/clock": encode_clocks(stamps),
-        "/joint_states": BatchEncoder(joints, tuple(measured)).encode_rows(stamps, **measured),
+        "/joint_states": BatchEncoder(names, tuple(measured)).encode_rows(stamps, **measured),
         "/plant/ground_truth": BatchEncoder(joints, ("position", "velocity", "effort"))
         .encode_rows(stamps, position=result.q, velocity=result.v, effort=applied),
         "/velocity_observer/joint_states": BatchEncoder(joints, ("position", "velocity"))
@@ -119,16 +135,24 @@ def write_sim_bag(result: SimResult, scenario: ScenarioFile, path: Path) -> int:
         for stamp, cmd in result.commands:
             k = int(np.searchsorted(stamps, int(stamp)))
             commands.setdefault(k, []).append(to_cdr(cmd))
+    order = SAMPLE_ORDER
+    topics = dict(TOPICS)
+    if command_topic:   # what ftc_controller's command_topic publishes after its torque
+        from ftc_control.messages.joint_state import encode_float64_multi_array
+        name = command_topic if command_topic.startswith("/") else f"/{command_topic}"
+        rows[name] = np.array([np.frombuffer(encode_float64_multi_array(row), np.uint8)
+                               for row in command])
+        order = SAMPLE_ORDER + (name,)
+        topics[name] = "std_msgs/msg/Float64MultiArray"
     try:
         with BagWriter(path, chunk_duration_s=None) as bag:
-            for topic, msgtype in TOPICS.items():
+            for topic, msgtype in topics.items():
                 bag.add_topic(topic, msgtype)
             if commands:
                 bag.add_topic(TRAJECTORY_TOPIC, TRAJECTORY_TYPE)
             done = 0
             for k in sorted(commands) + [stamps.shape[0]]:
-                bag.write_rows(SAMPLE_ORDER, stamps[done:k],
-                               [rows[t][done:k] for t in SAMPLE_ORDER])
+                bag.write_rows(order, stamps[done:k], [rows[t][done:k] for t in order])
                 for data in commands.get(k, ()):
                     bag.write(TRAJECTORY_TOPIC, int(stamps[k]), data)
                 done = k

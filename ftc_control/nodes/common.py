@@ -171,7 +171,7 @@ def bind_parameters(node: Node, name: str, build: Callable[[dict[str, Any]], Any
         node.get_logger().warning(
             f"ignoring unknown parameters {', '.join(strangers)} (a typo in the params file?)")
     given = {k: getattr(v, "value", v) for k, v in overrides.items()
-             if k in ("urdf_path", "robot_description", "joints")}
+             if k in ("urdf_path", "robot_description", "joints", "mjcf_path")}
     if isinstance(given.get("urdf_path"), str) and given["urdf_path"]:
         from ftc_control.core.dynamics.urdf import resolve_urdf_path
         given["urdf_path"] = str(resolve_urdf_path(given["urdf_path"], dirs))

@@ -84,7 +84,7 @@ class PlantSimulator(Node):
         # ros2_control's topic interface: Float64MultiArray commands, every hardware joint
         # in /joint_states (position, velocity, effort), as joint_state_broadcaster does
         self.command_topic = str(self.p["command_topic"])
-        self.refusals = Throttle(self, period=1e12)    # each kind of bad command logged once
+        self.refusal_kinds: set[str] = set()          # each kind of bad command logged once
         self.refused = 0
         self.hardware = hardware_joints(self.p, self.plant.arm)
         self.hw_names = [name for name, _ in self.hardware]
@@ -269,18 +269,21 @@ class PlantSimulator(Node):
         try:
             tau = decode_float64_multi_array(data)
         except FtcInputError as exc:
-            return self._refuse(f"malformed command ({exc})")
+            return self._refuse(f"malformed command ({exc})", "malformed")
         if tau.shape[0] != n:
             return self._refuse(f"a command of {tau.shape[0]} values (expected {n}, one per "
-                                f"joint in the order of joints)")
+                                f"joint in the order of joints)", "length")
         if not all_finite(tau):
-            return self._refuse("a command with non-finite values")
+            return self._refuse(f"a command with non-finite values ({tau.tolist()})",
+                                "non-finite")
         self.last_good = np.array(tau, dtype=float)
         return self.last_good
 
-    def _refuse(self, what: str) -> np.ndarray:
+    def _refuse(self, what: str, kind: str) -> np.ndarray:
         self.refused += 1
-        self.refusals.warn("command", f"plant_simulator: refused {what} on "
+        if kind not in self.refusal_kinds:
+            self.refusal_kinds.add(kind)
+            self.get_logger().warning(f"plant_simulator: refused {what} on "
                                       f"{self.sub_tau.topic_name}: holding the last good "
                                       "command (this kind is logged once)")
         return self.last_good
