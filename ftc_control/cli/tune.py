@@ -12,7 +12,7 @@ import yaml
 
 from ftc_control.core.simulation.scenario import (apply_overrides, parse_scenario, read_params_file)
 from ftc_control.core.tuning.gains import Bounds, Design, Options, bounds_from_scenario, \
-    check_in_simulation, tolerated_armature, tune, tuned_document
+    check_in_simulation, file_tolerance, tolerated_armature, tune, tuned_document
 from ftc_control.errors import FtcParameterError
 
 
@@ -34,8 +34,9 @@ def register(sub: Any) -> None:
         formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--params", required=True, metavar="FILE",
                    help="params file of the scenario (e.g. config/oftc1.yaml)")
-    p.add_argument("--output", required=True, metavar="TUNED.yaml",
-                   help="params file to write (must not exist unless --force)")
+    p.add_argument("--output", metavar="TUNED.yaml",
+                   help="params file to write (must not exist unless --force; required "
+                        "unless --tolerance)")
     p.add_argument("--set", action="append", default=[], metavar="[NODE:]NAME=VALUE",
                    help="override a parameter of FILE before tuning (repeatable)")
     b = p.add_argument_group("bounds (default: from the scenario's plant section)")
@@ -88,6 +89,10 @@ def register(sub: Any) -> None:
                         "%(default)s)")
     v.add_argument("--no-verify", action="store_true",
                    help="skip the check in simulation")
+    p.add_argument("--tolerance", action="store_true",
+                   help="tune nothing: print the inertia ratio range, and the plant rotor "
+                        "inertia range (every joint), that FILE's own implicit OFTC gains "
+                        "tolerate by these conditions (--output is not written)")
     p.add_argument("--name", metavar="LABEL",
                    help="scenario label of the output (default: the input's label + _tuned)")
     p.add_argument("--force", action="store_true", help="overwrite TUNED.yaml")
@@ -166,8 +171,32 @@ def _header(design: Design, bounds: Bounds, src: str, command: str) -> str:
     return "".join(f"# {ln}\n" for ln in lines)
 
 
+def _tolerance(args: argparse.Namespace) -> int:
+    doc = read_params_file(args.params)
+    if args.set:
+        doc = apply_overrides(doc, list(args.set))
+    sc = parse_scenario(doc, args.params)
+    g_lo, g_hi = file_tolerance(sc, args.delay)
+    nom = sc.params["ftc_controller"]["nominal_model.armature"]
+    a_lo, a_hi = tolerated_armature(sc, nom, (g_lo, g_hi))
+    print(f"{args.params}: its gains tolerate eig(M^-1 M0) in [{g_lo:.4g}, {g_hi:.4g}] "
+          f"(below: Remark 4, k3 > d, fails; above: the sampled loop's radius reaches 1, "
+          f"delay {args.delay})")
+    if np.isfinite(a_lo):
+        print(f"  a plant rotor inertia (every joint, the plant's other errors kept) from "
+              f"{a_lo:.4g} to {a_hi:.4g} kg·m², with the nominal rotor inertia "
+              f"{_vec(nom)} kg·m²")
+    else:
+        print("  no plant rotor inertia keeps eig(M^-1 M0) in that range")
+    return 0
+
+
 def run(args: argparse.Namespace) -> int:
     """Run ``ftc tune``."""
+    if args.tolerance:
+        return _tolerance(args)
+    if not args.output:
+        raise FtcParameterError("--output", "required (unless --tolerance)")
     out = Path(args.output)
     if out.exists() and not args.force:
         raise FtcParameterError("--output", f"{out} exists already (use --force to overwrite)")

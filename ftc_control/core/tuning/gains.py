@@ -746,6 +746,30 @@ def tolerated_ratio(gamma_hat: float, beta: float, k3: np.ndarray, parts: np.nda
     return max(g_remark4, rho_lo * gamma_hat), rho_hi * gamma_hat
 
 
+def file_tolerance(sc: ScenarioFile, delay: int = 1) -> tuple[float, float]:
+    """:func:`tolerated_ratio` of a scenario's own gains (its ``implicit.inertia_ratio``,
+    ``implicit.disturbance_filter`` and ``k3``): the eigenvalues of M^-1 M0 its implicit OFTC
+    tolerates by the conditions :func:`tune` designs for.
+
+    Raises
+    ------
+    FtcParameterError
+        For a controller that is not the implicit OFTC (22)/(42).
+    """
+    pc = sc.params["ftc_controller"]
+    if pc["law"] != "oftc" or pc["switching"] != "implicit":
+        raise FtcParameterError("switching", f"the tolerance is stated for the implicit OFTC "
+                                             f"(law oftc, switching implicit), got law "
+                                             f"{pc['law']!r}, switching {pc['switching']!r}")
+    cobj = build_node_objects("ftc_controller", pc)
+    probe = bounds_from_scenario(sc, inertia_ratio=(0.5, 2.0), delay=delay)
+    parts, _ = uncertainty_bound(cobj["nominal"], cobj["reference"], probe)
+    return tolerated_ratio(float(pc["implicit.inertia_ratio"]),
+                           float(pc["implicit.disturbance_filter"]),
+                           np.asarray(pc["k3"], float), parts, 1.0, delay,
+                           pc["velocity_source"] == "observer")
+
+
 def tolerated_armature(sc: ScenarioFile, nominal_armature: Sequence[float],
                        gamma_range: tuple[float, float], high: float = 10.0
                        ) -> tuple[float, float]:
