@@ -122,3 +122,77 @@ def mujoco_collision_check(arm: Any, clearance: float = 0.005) -> Callable[[np.n
         return False
 
     return collides
+
+
+def excitation(model: Any, q0: np.ndarray, *, duration: float = 20.0, base_hz: float = 0.1,
+               harmonics: int = 5, reach: float = 0.6, speed: float = 0.5,
+               every: float = 0.05, seed: int = 0,
+               collides: Callable[[np.ndarray], bool] | None = None) -> TrajectoryCommand:
+    """An excitation trajectory for identification (``ftc identify``): per joint a sum of
+    ``harmonics`` cosines of the fundamental ``base_hz``, ``q_i(t) = q0_i + s_i Σ_k a_ik (1 -
+    cos(2π k f t))``, which starts at rest at ``q0`` and moves into the joint's range (``s_i``
+    towards the farther limit), as points every ``every`` s with their velocities and
+    accelerations (the controller's quintic segments then follow it exactly).
+
+    Parameters
+    ----------
+    model : RobotModel
+        ``joints``, ``lower``, ``upper``, ``velocity_limit``.
+    q0 : ndarray, shape (n,)
+        The start (rad), at rest.
+    duration : float
+        Seconds; a whole number of fundamental periods returns to ``q0`` at rest.
+    base_hz, harmonics : float, int
+        The fundamental and the number of its harmonics.
+    reach : float
+        Share of the room between ``q0`` and the farther limit (5 % kept free) the motion may
+        use.
+    speed : float
+        Share of the velocity limits the motion may reach.
+    every : float
+        Seconds between points.
+    seed : int
+        Seed of the harmonics' weights.
+    collides : callable, optional
+        ``collides(q) -> bool``: the amplitudes shrink by a fifth until no sample collides.
+
+    Raises
+    ------
+    RuntimeError
+        When no amplitude keeps the motion free of collisions.
+    """
+    rng = np.random.default_rng(seed)
+    n = len(model.joints)
+    q0 = np.asarray(q0, float)
+    lo = np.asarray(model.lower, float)
+    hi = np.asarray(model.upper, float)
+    lo = np.where(np.isfinite(lo), lo, q0 - np.pi)
+    hi = np.where(np.isfinite(hi), hi, q0 + np.pi)
+    vmax = np.asarray(model.velocity_limit, float)
+    vmax = np.where(np.isfinite(vmax), vmax, 2.0)
+    span = hi - lo
+    up, down = hi - 0.05 * span - q0, q0 - (lo + 0.05 * span)
+    sign = np.where(up >= down, 1.0, -1.0)
+    room = reach * np.maximum(np.maximum(up, down), 0.0)
+    k = np.arange(1, harmonics + 1)
+    w = 2.0 * np.pi * base_hz * k
+    weights = rng.uniform(0.3, 1.0, size=(n, harmonics)) / k      # less at the harmonics
+    # the largest excursion of Σ a (1 - cos) is at most 2 Σ a; the peak speed Σ a ω
+    scale = np.minimum(room / (2.0 * weights.sum(axis=1)), speed * vmax / (weights @ w))
+    t = np.arange(0.0, duration + 1e-9, every)
+    for _ in range(12):
+        a = weights * scale[:, None]
+        q = q0 + sign * ((a[:, None, :] * (1.0 - np.cos(w[None, None, :] * t[None, :, None])))
+                         .sum(axis=2)).T
+        if collides is None or not any(collides(x) for x in q[::2]):
+            break
+        scale *= 0.8
+    else:
+        raise RuntimeError("no excitation amplitude keeps the motion free of collisions")
+    v = sign * ((a[:, None, :] * w * np.sin(w[None, None, :] * t[None, :, None])).sum(axis=2)).T
+    acc = sign * ((a[:, None, :] * w ** 2 * np.cos(w[None, None, :] * t[None, :, None]))
+                  .sum(axis=2)).T
+    pts = tuple(TrajectoryPoint(q[i], v[i], acc[i], np.zeros(0),
+                                int(round(t[i] * 1e3)) * 1_000_000)
+                for i in range(1, t.size))
+    return TrajectoryCommand(tuple(model.joints), pts)
