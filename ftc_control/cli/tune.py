@@ -191,6 +191,23 @@ def _tolerance(args: argparse.Namespace) -> int:
     return 0
 
 
+def _rebased(doc: dict[str, Any], src: Path, out: Path) -> dict[str, Any]:
+    """The document with relative model paths (``urdf_path``, ``mjcf_path``) rewritten for
+    the output's folder: they are relative to the params file they are written in."""
+    import os
+    for section in doc.values():
+        params = section.get("ros__parameters") if isinstance(section, dict) else None
+        if not isinstance(params, dict):
+            continue
+        for key in ("urdf_path", "mjcf_path"):
+            value = params.get(key)
+            if isinstance(value, str) and value and "://" not in value \
+                    and not Path(value).is_absolute():
+                target = (src.resolve().parent / value).resolve()
+                params[key] = os.path.relpath(target, out.resolve().parent)
+    return doc
+
+
 def run(args: argparse.Namespace) -> int:
     """Run ``ftc tune``."""
     if args.tolerance:
@@ -241,7 +258,7 @@ def run(args: argparse.Namespace) -> int:
             print("  no plant rotor inertia keeps eig(M^-1 M0) in that range")
         design.derived["tolerated_armature"] = (a_lo, a_hi)
     name = args.name or f"{sc.name}_tuned"
-    tuned = tuned_document(doc, design, scenario=name)
+    tuned = _rebased(tuned_document(doc, design, scenario=name), Path(args.params), out)
     parse_scenario(tuned, out)   # the written file must load
     out.parent.mkdir(parents=True, exist_ok=True)
     command = "ftc tune " + " ".join(shlex.quote(a) for a in (args.argv or []) if a != "--force")
