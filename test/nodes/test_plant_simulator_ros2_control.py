@@ -198,3 +198,58 @@ def test_bytes_that_are_no_message_are_refused(loop: Loop) -> None:
     loop.step(lambda: rig.pub.publish(raw), good)
     line = rig.wait_log("malformed command", mark)
     assert "truncated" in line and "data" in line
+
+
+@pytest.mark.wallclock
+def test_realtime_holds_the_last_command_then_the_timeout_behavior(ros_domain: int,
+                                                                   tmp_path: Path) -> None:
+    """Realtime at 200 Hz: a command sent every fifth sample is held in between (zero-order
+    hold, as hardware does); when commands stop for command_timeout the plant applies its
+    timeout_behavior (hold), said once; when they come back it takes them again."""
+    doc = params(tmp_path)
+    doc["plant_simulator"]["ros__parameters"].update(
+        timing_mode="realtime", rate_hz=200.0, command_timeout=0.1, timeout_behavior="hold")
+    path = tmp_path / "plant.yaml"
+    path.write_text(yaml.safe_dump(doc))
+    sent: dict[str, Any] = {"tau": None, "count": 0}
+
+    class RealtimeRig(Rig):
+        def __init__(self) -> None:   # the same peer, answering as a controller would
+            self.doc, self.workdir = doc, tmp_path
+            self.start_peer(ros_domain, PEER)
+            self.truth, self.measured = [], []
+            self.pub = self.node.create_publisher(Float64MultiArray, TOPIC, QOS)
+            self.node.create_subscription(JointState, "/plant/ground_truth", self.truth.append,
+                                          QOS)
+            self.node.create_subscription(JointState, "/joint_states", self.answer, QOS)
+            self.start_node(ros_domain, tmp_path, "plant_simulator",
+                            ["--params-file", str(path)])
+
+        def answer(self, msg: JointState) -> None:
+            self.measured.append(msg)
+            sent["count"] += 1
+            if sent["tau"] is not None and (sent["count"] % 5 == 1 or len(self.truth) < 2):
+                self.pub.publish(command(sent["tau"]))
+
+    rig = RealtimeRig()
+    try:
+        sent["tau"] = [0.4, -0.1]
+        assert rig.spin_until(lambda: len(rig.truth) > 60, 30.0), rig.log()
+        efforts = [list(m.effort) for m in rig.truth[20:60]]
+        assert all(e == [0.4, -0.1] for e in efforts), efforts     # held between commands
+        sent["tau"] = None
+        mark = rig.mark()
+        n = len(rig.truth)
+        assert rig.spin_until(lambda: len(rig.truth) > n + 60, 10.0)
+        line = rig.wait_log("no torque command for", mark)
+        assert "WARN" in line and "holding the position" in line
+        assert any(list(m.effort) != [0.4, -0.1] for m in rig.truth[n + 30:])
+        sent["tau"] = [-0.2, 0.05]
+        assert rig.spin_until(lambda: any(list(m.effort) == [-0.2, 0.05] for m in rig.truth),
+                              10.0), rig.log(mark)
+        assert "commands are back after" in rig.wait_log("commands are back after", mark)
+        assert rig.log(mark).count("no torque command for") == 1
+        for msg in rig.truth:
+            assert np.all(np.isfinite(np.concatenate([msg.position, msg.velocity, msg.effort])))
+    finally:
+        rig.close()
