@@ -54,6 +54,7 @@ state to the model's reference pose) is raised as :class:`ftc_control.errors.Ftc
 from __future__ import annotations
 
 import math
+import re
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -388,7 +389,7 @@ def build_mujoco_model(*, joints: Sequence[str], changes: ModelChanges,
     # joints are welded: a body's new pose is relative to the parent the file gives it
     fuse = spec.compiler.fusestatic
     spec.compiler.fusestatic = False
-    original = _compile(spec, source, what)
+    original = _compile_dropping_meshes(mj, spec, source, what, notes)
     _check_joints(mj, original, joints, source)
     limits = _force_limits(mj, original, joints)
     hardware, held = _held_values(mj, original, joints, notes)
@@ -414,7 +415,8 @@ def build_mujoco_model(*, joints: Sequence[str], changes: ModelChanges,
         jid = model.joint(j).id
         if model.jnt_limited[jid]:
             lower[i], upper[i] = model.jnt_range[jid]
-    integ = str(mj.mjtIntegrator(model.opt.integrator).name).removeprefix("mjINT_")
+    integ = {"EULER": "Euler", "IMPLICIT": "implicit", "IMPLICITFAST": "implicitfast"}.get(
+        *(str(mj.mjtIntegrator(model.opt.integrator).name).removeprefix("mjINT_"),) * 2)
     notes.append(f"MuJoCo {mj.__version__}: {integ} integrator, {steps} steps of "
                  f"{model.opt.timestep * 1e3:.4g} ms per period; torque enters as a generalized "
                  f"force on {', '.join(joints)}, clipped to "
@@ -438,6 +440,37 @@ def _compile(spec: Any, source: str, what: str) -> Any:
     except Exception as exc:  # noqa: BLE001 - MuJoCo's compiler raises ValueError
         raise FtcParameterError(what, f"MuJoCo could not compile {source}: "
                                       f"{_clean(exc)}") from None
+
+
+_ELEMENT = re.compile(r"Element name '([^']*)'")
+
+
+def _compile_dropping_meshes(mj: Any, spec: Any, source: str, what: str,
+                             notes: list[str]) -> Any:
+    """Compile; a mesh file MuJoCo cannot decode (a corrupt or truncated file) is dropped
+    with its geoms, as a missing one is, and the compile tried again."""
+    dropped: list[str] = []
+    for _ in range(len(spec.meshes) + 1):
+        try:
+            model = spec.compile()
+        except Exception as exc:  # noqa: BLE001 - MuJoCo's compiler raises ValueError
+            text = _clean(exc)
+            m = _ELEMENT.search(text)
+            mesh = next((me for me in spec.meshes if m and me.name == m.group(1)), None)
+            if mesh is None or "decoder" not in text and "mesh" not in text.lower():
+                raise FtcParameterError(what, f"MuJoCo could not compile {source}: "
+                                              f"{text}") from None
+            dropped.append(f"{Path(str(mesh.file)).name} ({text.split(' Element')[0]})")
+            for geom in list(spec.geoms):
+                if geom.type == mj.mjtGeom.mjGEOM_MESH and geom.meshname == mesh.name:
+                    spec.delete(geom)
+            spec.delete(mesh)
+            continue
+        if dropped:
+            notes.append(f"dropped {len(dropped)} mesh(es) MuJoCo could not decode with their "
+                         f"geoms: {'; '.join(dropped)}; the bodies' inertials stay")
+        return model
+    raise FtcParameterError(what, f"MuJoCo could not compile {source}")  # pragma: no cover
 
 
 def _check_joint_terms(changes: ModelChanges, n: int) -> None:

@@ -120,7 +120,8 @@ GRIPPER_ARM = """<mujoco model="arm_with_gripper">
   <default>
     <default class="j"><joint type="hinge" axis="0 0 1" damping="0.5" armature="0.05"/></default>
   </default>
-  <asset><mesh name="gone" file="missing.stl"/><mesh name="dae" file="picture.dae"/></asset>
+  <asset><mesh name="gone" file="missing.stl"/><mesh name="dae" file="picture.dae"/>
+    <mesh name="broken" file="broken.stl"/></asset>
   <worldbody>
     <body name="l1">
       <inertial mass="1" pos="0.1 0 0" diaginertia="0.001 0.01 0.01"/>
@@ -130,6 +131,7 @@ GRIPPER_ARM = """<mujoco model="arm_with_gripper">
         <inertial mass="0.5" pos="0.1 0 0" diaginertia="0.0005 0.005 0.005"/>
         <joint name="j2" class="j"/>
         <geom type="mesh" mesh="dae" contype="0" conaffinity="0"/>
+        <geom type="mesh" mesh="broken" contype="0" conaffinity="0"/>
         <body name="finger" pos="0.2 0 0">
           <inertial mass="0.1" pos="0 0 0" diaginertia="1e-5 1e-5 1e-5"/>
           <joint name="slide" type="slide" axis="1 0 0" range="0 0.04"/>
@@ -150,6 +152,8 @@ def _arm(tmp_path: Path, text: str = GRIPPER_ARM, joints: tuple[str, ...] = ("j1
          **changes: object) -> object:
     path = tmp_path / "arm.xml"
     path.write_text(text)
+    (tmp_path / "meshes").mkdir(exist_ok=True)
+    (tmp_path / "meshes" / "broken.stl").write_bytes(b"not an STL file")
     n = len(joints)
     ch = ModelChanges(viscous_friction=(0.0,) * n, coulomb_friction=(0.0,) * n, **changes)
     return build_mujoco_model(joints=joints, changes=ch,
@@ -158,16 +162,17 @@ def _arm(tmp_path: Path, text: str = GRIPPER_ARM, joints: tuple[str, ...] = ("j1
 
 
 def test_an_mjcf_as_users_write_it(tmp_path: Path) -> None:
-    """The finger is held at the keyframe's 0.03 m (welded: not a degree of freedom), the
-    missing and the COLLADA meshes are dropped with their geoms (said once), the servo and the
-    motor are switched off, and the torque limits come from actuatorfrcrange (j1) and the
-    motor's gear times its ctrlrange (j2)."""
+    """The finger is held at the keyframe's 0.03 m (welded: not a degree of freedom); the
+    missing, the COLLADA and the corrupt meshes are dropped with their geoms (said once); the
+    servo and the motor are switched off; the torque limits come from actuatorfrcrange (j1)
+    and the motor's gear times its ctrlrange (j2)."""
     arm = _arm(tmp_path)
     notes = "\n".join(arm.notes)
     assert arm.model.nv == 2 and arm.model.nu == 0
     assert arm.hardware == (("j1", None), ("j2", None), ("slide", pytest.approx(0.03)))
     assert "slide at 0.03" in notes and "first keyframe" in notes
     assert "1 missing (missing.stl)" in notes and "picture.dae" in notes
+    assert "could not decode" in notes and "broken.stl" in notes
     assert "2 actuators" in notes
     np.testing.assert_allclose(arm.effort_limit, [30.0, 10.0])
     np.testing.assert_allclose(arm.lower, [-2.0, -np.inf])
