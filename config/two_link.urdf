@@ -19,9 +19,22 @@
   The inertias about x and y do not enter the planar dynamics; they are chosen physically
   valid (a rod along x). config/oftc1_urdf.yaml gives the estimated parameters as a changed
   inertial of both links (nominal_model.links).
+
+  For drawing only (Foxglove's 3D panel, the report's arm strip; no dynamics): each link has
+  a <visual> rod, and link 2 ends at the massless frame link2_tip, 0.2 m out along its x
+  (the paper gives no link lengths; l2 = l1 here). Pinocchio merges the fixed joint without
+  changing M, C or G.
 -->
 <robot name="two_link">
-  <link name="base_link"/>
+  <material name="ftc_grey"><color rgba="0.55 0.55 0.6 1"/></material>
+  <material name="ftc_blue"><color rgba="0.12 0.47 0.71 1"/></material>
+  <link name="base_link">
+    <visual>
+      <origin xyz="0 0 -0.025" rpy="0 0 0"/>
+      <geometry><cylinder radius="0.04" length="0.05"/></geometry>
+      <material name="ftc_grey"/>
+    </visual>
+  </link>
   <joint name="joint1" type="continuous">
     <parent link="base_link"/>
     <child link="link1"/>
@@ -35,6 +48,11 @@
       <mass value="1.0"/>
       <inertia ixx="0.0001" ixy="0" ixz="0" iyy="0.0073" iyz="0" izz="0.0073"/>
     </inertial>
+    <visual>
+      <origin xyz="0.1 0 0" rpy="0 1.5707963267948966 0"/>
+      <geometry><cylinder radius="0.015" length="0.2"/></geometry>
+      <material name="ftc_blue"/>
+    </visual>
   </link>
   <joint name="joint2" type="continuous">
     <parent link="link1"/>
@@ -49,5 +67,16 @@
       <mass value="0.75"/>
       <inertia ixx="0.00002" ixy="0" ixz="0" iyy="0.000338" iyz="0" izz="0.000338"/>
     </inertial>
+    <visual>
+      <origin xyz="0.1 0 0" rpy="0 1.5707963267948966 0"/>
+      <geometry><cylinder radius="0.012" length="0.2"/></geometry>
+      <material name="ftc_blue"/>
+    </visual>
   </link>
+  <joint name="link2_tip_joint" type="fixed">
+    <parent link="link2"/>
+    <child link="link2_tip"/>
+    <origin xyz="0.2 0 0" rpy="0 0 0"/>
+  </joint>
+  <link name="link2_tip"/>
 </robot>

@@ -66,6 +66,9 @@ def register(sub: Any) -> None:
     p.add_argument("--trajectory-topic", metavar="TOPIC",
                    help="with a bag: its JointTrajectory topic (default: the only one)")
     p.add_argument("--no-bag", action="store_true", help="skip writing the bag")
+    p.add_argument("--tf-rate", type=float, default=50.0, metavar="HZ",
+                   help="rate of /tf in the bag (the plant's arm and the reference arm, from "
+                        "the scenario's URDF; default: 50)")
     p.add_argument("--no-sensitivity", action="store_true",
                    help="skip the report's offline studies (other control rate, boundary "
                         "layer, payload): each is another simulation of the scenario")
@@ -73,17 +76,53 @@ def register(sub: Any) -> None:
     p.set_defaults(func=run)
 
 
-def write_sim_bag(result: SimResult, scenario: ScenarioFile, path: Path) -> int:
+def scenario_urdf(scenario: ScenarioFile) -> tuple[str, str]:
+    """``(text, source)`` of the scenario's robot: its URDF, else ``config/two_link.urdf``."""
+    from ftc_control.core.simulation.scenario import config_dir
+    from ftc_control.messages.tf import urdf_of
+
+    return urdf_of(scenario.params["plant_simulator"], config_dir() / "two_link.urdf")
+
+
+def tf_messages(result: SimResult, scenario: ScenarioFile, rate_hz: float
+                ) -> dict[int, list[tuple[str, bytes]]]:
+    """The bag's ``/tf`` (plant and reference arm), ``/tf_static`` and ``/robot_description``:
+    per sample index, the messages written after that sample's (at its stamp), ``rate_hz``
+    samples a second of ``/tf`` per arm."""
+    from ftc_control.core.dynamics.kinematics import Kinematics
+    from ftc_control.messages import tf
+
+    text, source = scenario_urdf(scenario)
+    kin = Kinematics(text, source)
+    stamps = result.stamp_ns
+    keep = tf.thin(stamps, rate_hz)
+    if not keep.size:
+        return {}
+    sel = kin.selection(result.joints, f"the joints of {scenario.name}")
+    at = stamps[keep]
+    truth = tf.encode_tf(kin.moving_transforms(kin.full(result.q[keep], sel)), at)
+    ref = tf.encode_tf(kin.moving_transforms(kin.full(result.qd[keep], sel)), at,
+                       tf.REFERENCE_PREFIX)
+    out = {int(k): [(tf.TF_TOPIC, a), (tf.TF_TOPIC, b)] for k, a, b in zip(keep, truth, ref)}
+    out[int(keep[0])] = tf.RunTf(kin).opening(int(at[0])) + out[int(keep[0])]
+    return out
+
+
+def write_sim_bag(result: SimResult, scenario: ScenarioFile, path: Path,
+                  tf_rate_hz: float = 50.0) -> int:
     """Write a simulation to a rosbag2 MCAP bag with the contract's topics; returns #messages.
 
     Each sample ``k`` gives one message per topic, stamped (header and log time) with the
     sample's simulated time, in the order the live graph produces them. The messages are
     serialized topic by topic in batches (:class:`~ftc_control.messages.joint_state.BatchEncoder`)
     and handed to the mcap writer sample by sample (:meth:`BagWriter.write_rows`):
-    ``bench/bench_sim_bag.py`` compares the whole with the mcap writer alone. A bag that
-    fails while being written is removed.
+    ``bench/bench_sim_bag.py`` compares the whole with the mcap writer alone. ``/tf``,
+    ``/tf_static`` and ``/robot_description`` (:func:`tf_messages`) follow their sample's
+    messages. A bag that fails while being written is removed.
     """
+    from ftc_control.bags.qos import default_profile
     from ftc_control.bags.writer import BagWriter
+    from ftc_control.messages import tf
     from ftc_control.messages.joint_state import BatchEncoder, encode_clocks
 
     joints = result.joints
@@ -119,16 +158,28 @@ def write_sim_bag(result: SimResult, scenario: ScenarioFile, path: Path) -> int:
         for stamp, cmd in result.commands:
             k = int(np.searchsorted(stamps, int(stamp)))
             commands.setdefault(k, []).append(to_cdr(cmd))
+    after = tf_messages(result, scenario, tf_rate_hz)
     try:
         with BagWriter(path, chunk_duration_s=None) as bag:
             for topic, msgtype in TOPICS.items():
                 bag.add_topic(topic, msgtype)
             if commands:
                 bag.add_topic(TRAJECTORY_TOPIC, TRAJECTORY_TYPE)
+            if after:
+                for topic, msgtype in ((tf.TF_TOPIC, tf.TF_TYPE),
+                                       (tf.TF_STATIC_TOPIC, tf.TF_TYPE),
+                                       (tf.DESCRIPTION_TOPIC, tf.STRING_TYPE)):
+                    latched, depth = tf.qos_of(topic)
+                    bag.add_topic(topic, msgtype, qos=[default_profile(
+                        transient_local=latched, depth=depth)])
             done = 0
-            for k in sorted(commands) + [stamps.shape[0]]:
-                bag.write_rows(SAMPLE_ORDER, stamps[done:k],
-                               [rows[t][done:k] for t in SAMPLE_ORDER])
+            bounds = sorted(set(commands) | {k + 1 for k in after} | {stamps.shape[0]})
+            for k in bounds:
+                if k > done:
+                    bag.write_rows(SAMPLE_ORDER, stamps[done:k],
+                                   [rows[t][done:k] for t in SAMPLE_ORDER])
+                for topic, data in after.get(k - 1, ()):
+                    bag.write(topic, int(stamps[k - 1]), data)
                 for data in commands.get(k, ()):
                     bag.write(TRAJECTORY_TOPIC, int(stamps[k]), data)
                 done = k
@@ -164,6 +215,8 @@ def run(args: argparse.Namespace) -> int:
         elif args.trajectory_topic:
             raise FtcError("--trajectory-topic needs --trajectory")
         scenario = load_scenario_with(args.params, overrides)
+        from ftc_control.messages.tf import check_rate
+        check_rate(args.tf_rate, "--tf-rate")
         out = Path(args.output)
         bag_dir = out / "bag"
         if bag_dir.exists() and not args.no_bag:
@@ -193,7 +246,7 @@ def run(args: argparse.Namespace) -> int:
                               on_outcome=outcome)
         if not args.no_bag:
             writer = Forked(f"writing the bag {bag_dir}", write_sim_bag, result, scenario,
-                            bag_dir)
+                            bag_dir, args.tf_rate)
         with stages.stage("report"):
             # the figures are drawn while the studies finish
             studies = None if running is None else (

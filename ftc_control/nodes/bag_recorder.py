@@ -18,6 +18,16 @@ time and the publisher's ``source_timestamp`` as publish time.
 
 On SIGINT or SIGTERM the recorder drains every subscription once more and
 finalizes the bag (last chunk, summary, metadata.yaml); exit status 0.
+
+Beside the recorded topics it writes ``/tf``, ``/tf_static`` and ``/robot_description``
+(:mod:`ftc_control.messages.tf`): the plant's arm from ``/plant/ground_truth`` (or
+``/joint_states`` where a namespace has no ground truth) and the reference arm from
+``/ftc_controller/reference`` under the frame prefix ``reference/``, each at
+``tf_rate_hz`` (default 50 Hz) of header stamps, with the log time of the JointState it
+comes from. The URDF is ``robot_description`` / ``urdf_path``, else the two-link arm's
+``config/two_link.urdf``. ROS parameters: ``record_tf``, ``tf_rate_hz``, ``urdf_path``,
+``robot_description`` (``messages.tf.TF_PARAMETERS``). JointStates whose names do not match
+the URDF get no TF (said once); the recording goes on.
 """
 from __future__ import annotations
 
@@ -36,8 +46,9 @@ from rclpy.utilities import remove_ros_args
 
 from ftc_control.nodes import bag_qos
 from ftc_control.bags.gaps import GapTracker
+from ftc_control.bags.qos import default_profile
 from ftc_control.bags.writer import BagWriter
-from ftc_control.errors import FtcBagError, FtcParameterError
+from ftc_control.errors import FtcBagError, FtcInputError, FtcParameterError
 from ftc_control.nodes.common import Throttle
 from ftc_control.messages.joint_state import peek_stamp
 
@@ -191,6 +202,7 @@ class BagRecorder(Node):
         self._count_at_flush = 0
         self._started = time.monotonic()
         self._max_duration = options.max_duration
+        self._setup_tf()
         self.discover()
         self.create_timer(options.discovery_period, self.discover)
         self.create_timer(0.25, self._housekeeping)
@@ -198,6 +210,74 @@ class BagRecorder(Node):
             f"recording to '{options.output}' "
             f"({'all topics' if self._all else 'selected topics'}"
             f"{', zstd' if options.compression == 'zstd' else ''})")
+
+    # -------------------------------------------------------------- TF
+    def _setup_tf(self) -> None:
+        """Declare the TF parameters and load the URDF (FtcParameterError if it is bad)."""
+        from ftc_control.core.simulation.scenario import config_dir
+        from ftc_control.messages import tf
+        from ftc_control.nodes.params import declare_table
+
+        def validate(values: dict[str, Any]) -> Any:
+            tf.check_rate(values["tf_rate_hz"])
+            if not values["record_tf"]:
+                return None
+            from ftc_control.core.dynamics.kinematics import Kinematics
+            from ftc_control.core.dynamics.urdf import resolve_urdf_path
+
+            if values["urdf_path"]:
+                values = {**values, "urdf_path": str(resolve_urdf_path(values["urdf_path"]))}
+            return Kinematics(*tf.urdf_of(values, config_dir() / "two_link.urdf"))
+
+        binding = declare_table(self, tf.TF_PARAMETERS, validate)
+        self._kin = binding.current
+        self._tf_rate = float(binding.values["tf_rate_hz"])
+        self._tf_runs: dict[str, Any] = {}
+        self._tf_rank: dict[str, int] = {}     # per namespace: the plant arm's best source
+        self._tf_off: set[str] = set()         # namespaces whose names do not match
+        self._hooks: dict[str, Callable[[int, bytes], None]] = {}
+
+    def _tf_hook(self, topic: str, msgtype: str) -> Callable[[int, bytes], None] | None:
+        """What writes the TF of a JointState topic that drives an arm (None for others)."""
+        from ftc_control.messages import tf
+
+        role = tf.role_of(topic) if msgtype == "sensor_msgs/msg/JointState" else None
+        if self._kin is None or role is None:
+            return None
+        ns, kind, rank = role
+        if kind == "truth" and rank < self._tf_rank.get(ns, 99):
+            self._tf_rank[ns] = rank
+        write = self._writer.write
+        topics = self._writer.topic_counts
+
+        def hook(log: int, data: bytes) -> None:
+            if ns in self._tf_off or (kind == "truth" and rank != self._tf_rank[ns]):
+                return
+            run = self._tf_runs.get(ns)
+            if run is None:
+                run = self._tf_runs[ns] = tf.RunTf(self._kin, ns, self._tf_rate)
+                mine = (run.tf_topic, run.static_topic, run.description_topic)
+                if clash := [t for t in mine if t in self._subs]:
+                    self._tf_off.add(ns)
+                    self.get_logger().warning(f"not writing TF for '{ns or '/'}': the graph "
+                                              f"publishes {clash} (recorded as they are)")
+                    return
+            try:
+                out = run.messages(kind, data)
+            except FtcInputError as exc:
+                self._tf_off.add(ns)
+                self.get_logger().warning(f"no TF for '{ns or '/'}' from '{topic}': {exc}")
+                return
+            for name, blob in out:
+                if name not in topics:
+                    latched, depth = tf.qos_of(name)
+                    self._writer.add_topic(name, tf.STRING_TYPE if name.endswith(
+                        tf.DESCRIPTION_TOPIC) else tf.TF_TYPE, qos=[default_profile(
+                            transient_local=latched, depth=depth)])
+                    topics = self._writer.topic_counts
+                write(name, log, blob)
+
+        return hook
 
     # -------------------------------------------------------------- topic selection
     def wanted(self, topic: str) -> bool:
@@ -251,6 +331,9 @@ class BagRecorder(Node):
         self._subs[topic] = holder  # reserved before the callback can run
         if _stamped(cls, msgtype):
             self._gaps[topic] = GapTracker()
+        hook = self._tf_hook(topic, msgtype)
+        if hook is not None:
+            self._hooks[topic] = hook
         events = SubscriptionEventCallbacks(
             message_lost=lambda info, topic=topic: self._on_lost(topic, info))
         sub = self.create_subscription(cls, topic, self._make_callback(topic, cls, holder),
@@ -271,6 +354,7 @@ class BagRecorder(Node):
         write = self._writer.write
         stamp = self._stamp
         tracker = self._gaps.get(topic)
+        hook = self._hooks.get(topic)
 
         def on_message(data: bytes, info: dict[str, Any]) -> None:
             if self._stopped:
@@ -279,6 +363,8 @@ class BagRecorder(Node):
             write(topic, log, data, publish_time_ns=pub)
             if tracker is not None:
                 self._track(topic, tracker, data)
+            if hook is not None:
+                hook(log, data)
             handle = holder[0].handle
             while True:  # drain: every message that is already there, in one wake-up
                 got = handle.take_message(cls, True)
@@ -288,6 +374,8 @@ class BagRecorder(Node):
                 write(topic, log, got[0], publish_time_ns=pub)
                 if tracker is not None:
                     self._track(topic, tracker, got[0])
+                if hook is not None:
+                    hook(log, got[0])
 
         return on_message
 
@@ -345,6 +433,8 @@ class BagRecorder(Node):
                         break
                     log, pub = self._stamp(got[1])
                     self._writer.write(topic, log, got[0], publish_time_ns=pub)
+                    if (hook := self._hooks.get(topic)) is not None:
+                        hook(log, got[0])
             except Exception as exc:  # noqa: BLE001 - finalizing the bag matters more
                 self.get_logger().error(f"draining '{topic}' failed: {exc}")
 
