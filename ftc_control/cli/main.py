@@ -4,8 +4,8 @@ Sub-commands: ``demo`` (the live ROS graph), ``sim`` (the same scenario offline)
 (figures and metrics from a bag), ``observe`` (the velocity observer over a recorded log),
 ``tune`` (gains from the paper's conditions), ``montecarlo`` (robustness over drawn plants),
 ``tune-observer`` (observer gains from a log's positions), ``identify`` (a model from a
-log with torques), ``send-trajectory`` (a trajectory to a running controller) and ``bag
-info``. Each sub-command lives in its own module with ``register(subparsers)``; modules
+log with torques), ``send-trajectory`` (a trajectory to a running controller), ``view`` (a
+Foxglove WebSocket server of the live topics), ``bag info`` and ``bag add-tf``. Each sub-command lives in its own module with ``register(subparsers)``; modules
 are imported lazily so that ``ftc --help`` is fast and ``ftc sim`` needs no ROS.
 """
 from __future__ import annotations
@@ -33,6 +33,7 @@ _COMMANDS = (
     ("tune-observer", "ftc_control.cli.tune_observer"),
     ("identify", "ftc_control.cli.identify"),
     ("send-trajectory", "ftc_control.cli.send_trajectory"),
+    ("view", "ftc_control.cli.view"),
 )
 
 
@@ -63,6 +64,7 @@ def build_parser() -> argparse.ArgumentParser:
                          description="Inspect rosbag2 bags (MCAP or sqlite3).")
     bag_sub = bag.add_subparsers(dest="bag_command", metavar="BAG_COMMAND")
     _register(bag_sub, "ftc_control.cli.bag_info")
+    _register(bag_sub, "ftc_control.cli.bag_add_tf")
     bag.set_defaults(func=lambda args: (bag.print_help(), 2)[1])
     return parser
 

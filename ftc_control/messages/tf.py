@@ -281,6 +281,8 @@ class RunTf:
         Rate of each arm's ``/tf`` (Hz).
     joints : sequence of str, optional
         Names for the JointStates' arrays instead of their own.
+    topics : dict, optional
+        ``{"truth": topic, "reference": topic}`` of the JointStates, named in errors.
 
     Notes
     -----
@@ -290,13 +292,16 @@ class RunTf:
     """
 
     def __init__(self, kinematics: Kinematics, namespace: str = "",
-                 rate_hz: float = DEFAULT_TF_RATE_HZ, joints: Sequence[str] | None = None) -> None:
+                 rate_hz: float = DEFAULT_TF_RATE_HZ, joints: Sequence[str] | None = None,
+                 topics: dict[str, str] | None = None) -> None:
         self.kin = kinematics
+        named = topics or {}
         self.namespace = namespace.rstrip("/")
         self.tf_topic, self.static_topic, self.description_topic = topics_of(self.namespace)
         self.sources = {
             role: TfSource(kinematics, frame_prefix(self.namespace, role == "reference"),
-                           rate_hz, joints, culprit=f"{self.namespace}{suffix}")
+                           rate_hz, joints,
+                           culprit=named.get(role, f"{self.namespace}{suffix}"))
             for suffix, role, _ in SOURCES[:2]}
         self.started = False
 

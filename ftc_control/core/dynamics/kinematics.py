@@ -82,6 +82,8 @@ class Kinematics:
         URDF XML (``robot_description``).
     source : str
         Where it came from, for messages (a path, ``robot_description``).
+    what : str
+        The parameter or option that gave it, named in errors.
 
     Attributes
     ----------
@@ -103,17 +105,18 @@ class Kinematics:
         or a movable joint has more than one degree of freedom.
     """
 
-    def __init__(self, text: str, source: str = "robot_description") -> None:
+    def __init__(self, text: str, source: str = "robot_description",
+                 what: str = "robot_description") -> None:
         import pinocchio as pin
 
-        doc = UrdfDocument(text, source, "robot_description")
+        doc = UrdfDocument(text, source, what)
         xml = doc.revolute_text(list(doc.joints))
         self.text = text
         self.source = source
         self._model = _parse(xml, doc)
         model = self._model
         if model.nq != model.nv or model.nq != model.njoints - 1:
-            raise FtcParameterError("robot_description", f"{source}: expected joints of one "
+            raise FtcParameterError(what, f"{source}: expected joints of one "
                                                          f"degree of freedom each, got nq = "
                                                          f"{model.nq} for {model.njoints - 1} "
                                                          "joints")
@@ -123,7 +126,7 @@ class Kinematics:
         for e in root.findall("joint"):
             parent, child = e.find("parent"), e.find("child")
             if parent is None or child is None:
-                raise FtcParameterError("robot_description", f"{source}: joint "
+                raise FtcParameterError(what, f"{source}: joint "
                                                              f"{e.get('name')!r} lacks a parent "
                                                              "or a child link")
             edges.append(Edge(e.get("name", ""), e.get("type", ""), parent.get("link", ""),
