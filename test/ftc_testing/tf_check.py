@@ -49,12 +49,21 @@ def check_bag_tf(bag: Path, truth: str = "/plant/ground_truth",
 
     Returns the number of frames compared per arm (``plant``, ``reference``).
     """
-    msgs = read_tf_bag(bag, truth, reference, ns)
+    return check_tf_messages(read_tf_bag(bag, truth, reference, ns), truth, reference, ns,
+                             tol, joints)
+
+
+def check_tf_messages(msgs: dict, truth: str = "/plant/ground_truth",
+                      reference: str | None = "/ftc_controller/reference", ns: str = "",
+                      tol: float = 1e-9, joints: list[str] | None = None,
+                      partial: bool = False) -> dict[str, int]:
+    """:func:`check_bag_tf` on decoded messages (topic -> [(time, message)]); with
+    ``partial``, TF messages whose joint state was not received are skipped."""
     pre = ns.strip("/") + "/" if ns.strip("/") else ""
-    (desc,) = msgs[f"{ns}/robot_description"]
+    desc = msgs[f"{ns}/robot_description"][0]
     model = pin.buildModelFromXML(desc[1].data)
     data = model.createData()
-    (static,) = msgs[f"{ns}/tf_static"]
+    static = msgs[f"{ns}/tf_static"][0]
     edges = {t.child_frame_id: (t.header.frame_id, _se3(t.transform))
              for t in static[1].transforms}
     by_stamp = {}
@@ -73,6 +82,8 @@ def check_bag_tf(bag: Path, truth: str = "/plant/ground_truth",
             assert arm in (None, this), "a TFMessage mixes the two arms"
             arm = this
         key = (m.transforms[0].header.stamp.sec, m.transforms[0].header.stamp.nanosec)
+        if partial and (arm, key) not in by_stamp:
+            continue
         names, pos = by_stamp[(arm, key)]
         pin.forwardKinematics(model, data, _q(model, names, pos))
         pin.updateFramePlacements(model, data)
