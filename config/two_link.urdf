@@ -23,16 +23,13 @@
   For drawing only (Foxglove's 3D panel, the report's arm strip; no dynamics): each link has
   a <visual> rod, and link 2 ends at the massless frame link2_tip, 0.2 m out along its x
   (the paper gives no link lengths; l2 = l1 here). Pinocchio merges the fixed joint without
-  changing M, C or G.
+  changing M, C or G. No materials: the layouts colour the plant's arm and the reference arm.
 -->
 <robot name="two_link">
-  <material name="ftc_grey"><color rgba="0.55 0.55 0.6 1"/></material>
-  <material name="ftc_blue"><color rgba="0.12 0.47 0.71 1"/></material>
   <link name="base_link">
     <visual>
       <origin xyz="0 0 -0.025" rpy="0 0 0"/>
       <geometry><cylinder radius="0.04" length="0.05"/></geometry>
-      <material name="ftc_grey"/>
     </visual>
   </link>
   <joint name="joint1" type="continuous">
@@ -51,7 +48,6 @@
     <visual>
       <origin xyz="0.1 0 0" rpy="0 1.5707963267948966 0"/>
       <geometry><cylinder radius="0.015" length="0.2"/></geometry>
-      <material name="ftc_blue"/>
     </visual>
   </link>
   <joint name="joint2" type="continuous">
@@ -70,7 +66,6 @@
     <visual>
       <origin xyz="0.1 0 0" rpy="0 1.5707963267948966 0"/>
       <geometry><cylinder radius="0.012" length="0.2"/></geometry>
-      <material name="ftc_blue"/>
     </visual>
   </link>
   <joint name="link2_tip_joint" type="fixed">

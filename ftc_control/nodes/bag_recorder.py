@@ -236,6 +236,7 @@ class BagRecorder(Node):
         self._tf_rank: dict[str, int] = {}     # per namespace: the plant arm's best source
         self._tf_off: set[str] = set()         # namespaces whose names do not match
         self._hooks: dict[str, Callable[[int, bytes], None]] = {}
+        self._tf_declared: set[str] = set()
 
     def _tf_hook(self, topic: str, msgtype: str) -> Callable[[int, bytes], None] | None:
         """What writes the TF of a JointState topic that drives an arm (None for others)."""
@@ -248,7 +249,7 @@ class BagRecorder(Node):
         if kind == "truth" and rank < self._tf_rank.get(ns, 99):
             self._tf_rank[ns] = rank
         write = self._writer.write
-        topics = self._writer.topic_counts
+        declared = self._tf_declared
 
         def hook(log: int, data: bytes) -> None:
             if ns in self._tf_off or (kind == "truth" and rank != self._tf_rank[ns]):
@@ -269,12 +270,12 @@ class BagRecorder(Node):
                 self.get_logger().warning(f"no TF for '{ns or '/'}' from '{topic}': {exc}")
                 return
             for name, blob in out:
-                if name not in topics:
+                if name not in declared:
+                    declared.add(name)
                     latched, depth = tf.qos_of(name)
                     self._writer.add_topic(name, tf.STRING_TYPE if name.endswith(
                         tf.DESCRIPTION_TOPIC) else tf.TF_TYPE, qos=[default_profile(
                             transient_local=latched, depth=depth)])
-                    topics = self._writer.topic_counts
                 write(name, log, blob)
 
         return hook

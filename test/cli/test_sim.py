@@ -32,7 +32,9 @@ def test_sim_writes_the_bag_of_the_loop_and_says_where_the_time_went(tmp_path, c
     sc = load_scenario(scenario_path("oftc1"))
     S.write_sim_bag(simulate(sc, 0.5), sc, tmp_path / "here")
     got = messages(out / "bag")
-    assert len(got) == 6 * 501 and got == messages(tmp_path / "here")
+    # 6 topics x 501 samples, /tf of both arms at 50 Hz (26 samples), /tf_static and
+    # /robot_description
+    assert len(got) == 6 * 501 + 2 * 26 + 2 and got == messages(tmp_path / "here")
     doc = json.loads((out / "metrics.json").read_text())
     assert {"other_rate", "same_rate", "sat"} <= set(doc["sensitivity_offline"]["oftc1"])
     assert (out / "report.md").is_file() and (out / "implicit_vs_explicit.png").is_file()
@@ -60,3 +62,34 @@ def test_bad_options_are_named(tmp_path, capsys, argv, message):
     code = main(["sim", "--params", str(scenario_path("oftc1")), "--output",
                  str(tmp_path / "x"), "--quiet", *argv])
     assert code == 2 and message in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("scenario, tip", [("oftc1", "link2_tip"), ("panda_oftc1", "panda_hand_tcp")])
+def test_sim_bag_tf_is_the_forward_kinematics_of_the_recorded_states(tmp_path, scenario, tip):
+    """Every /tf frame of the bag against Pinocchio's FK of the recorded ground truth and
+    reference at its stamp; /robot_description parses back into the scenario's model (the
+    two-link arm's URDF, the Panda's with its finger joints held at 0)."""
+    import numpy as np
+    import pinocchio as pin
+
+    from ftc_control.messages.tf import decode
+    from ftc_testing.tf_check import check_bag_tf
+
+    sc = load_scenario(scenario_path(scenario))
+    result = simulate(sc, 0.3)
+    S.write_sim_bag(result, sc, tmp_path / "bag", tf_rate_hz=100.0)
+    counts = check_bag_tf(tmp_path / "bag")
+    n = len(result.joints) if scenario == "oftc1" else 9     # the Panda's fingers move too
+    assert counts == {"plant": n * 31, "reference": n * 31}
+    with BagReader(tmp_path / "bag") as r:
+        (desc,) = list(r.messages(["/robot_description"]))
+        (static,) = list(r.messages(["/tf_static"]))
+    text = decode(desc[3], "std_msgs/msg/String").data
+    assert text == S.scenario_urdf(sc)[0]
+    model = pin.buildModelFromXML(text)
+    want = pin.buildModelFromXML(Path(S.scenario_urdf(sc)[1]).read_text())
+    assert list(model.names) == list(want.names)
+    assert all(np.allclose(a.inertia, b.inertia) and np.isclose(a.mass, b.mass)
+               for a, b in zip(model.inertias, want.inertias))
+    children = {t.child_frame_id for t in decode(static[3]).transforms}
+    assert {tip, "reference/" + tip} <= children

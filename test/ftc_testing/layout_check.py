@@ -50,6 +50,48 @@ def foxglove_problems(path: Path, msgs: dict[str, list]) -> list[str]:
             if p.get("timestampMethod") != "headerStamp":
                 problems.append(f"{pid}: {p['value']} is not plotted against header stamps")
     problems += [f"script output {t} is plotted nowhere" for t in outputs if t not in plotted]
+    problems += _three_d_problems(doc, msgs)
+    return problems
+
+
+def _frames(msgs: dict[str, list]) -> set[str]:
+    out = set()
+    for topic, items in msgs.items():
+        if topic.endswith("/tf") or topic.endswith("/tf_static"):
+            for m in items:
+                for t in m.transforms:
+                    out |= {t.header.frame_id, t.child_frame_id}
+    return out
+
+
+def _three_d_problems(doc: dict, msgs: dict[str, list]) -> list[str]:
+    """What a person would miss in a 3D panel: a URDF layer whose topic is not in the bag, a
+    link of that URDF without a frame (under the layer's prefix) in the bag's TF, a followed
+    frame that does not exist, fewer than two arms."""
+    problems = []
+    frames = _frames(msgs)
+    for pid, cfg in doc["configById"].items():
+        if not pid.startswith("3D!"):
+            continue
+        arms = [x for x in cfg.get("layers", {}).values() if x.get("layerId") == "foxglove.Urdf"]
+        if len(arms) < 2:
+            problems.append(f"{pid}: {len(arms)} URDF layers, expected the arm and the reference")
+        if cfg.get("followTf") not in frames:
+            problems.append(f"{pid}: follows frame {cfg.get('followTf')!r}, not in the bag's TF")
+        for layer in arms:
+            topic = layer.get("topic")
+            if layer.get("sourceType") != "topic" or topic not in msgs:
+                problems.append(f"{pid}: URDF layer {layer.get('label')}: topic {topic} not in "
+                                "the bag")
+                continue
+            links = [e.get("name") for e in ET.fromstring(msgs[topic][0].data).iter("link")]
+            missing = [link for link in links if layer["framePrefix"] + link not in frames]
+            if missing:
+                problems.append(f"{pid}: URDF layer {layer.get('label')}: no TF frame for "
+                                f"{[layer['framePrefix'] + x for x in missing]}")
+        prefixes = {x.get("framePrefix") for x in arms}
+        if len(prefixes) != len(arms):
+            problems.append(f"{pid}: two URDF layers on the same frames {sorted(prefixes)}")
     return problems
 
 

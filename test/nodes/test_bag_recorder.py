@@ -261,3 +261,39 @@ def test_recorder_says_what_it_missed(graph, tmp_path):
     assert "'/rt/cut': no message for stamps 0.300-0.499 s (200 samples)" in err, err
     assert "missed on '/rt/cut': 1 gap, 200 samples: 0.300-0.499 s (200 samples)" in err, err
     assert "missed on '/rt/whole'" not in err
+
+
+def test_recorder_writes_tf_of_both_arms_and_the_urdf(graph, tmp_path):
+    """/tf from /plant/ground_truth (not from /joint_states beside it) and from the reference
+    under reference/, at tf_rate_hz of header stamps, equal to Pinocchio's FK of the recorded
+    states; /tf_static and /robot_description once; a namespace whose joints the URDF lacks
+    gets no TF, with a warning, and its messages are recorded all the same."""
+    from ftc_testing.tf_check import check_bag_tf
+
+    bag = tmp_path / "bag"
+    topics = ["/plant/ground_truth", "/ftc_controller/reference", "/joint_states",
+              "/other/joint_states"]
+    proc = start_recorder(graph.context.get_domain_id(), "-o", str(bag), *topics,
+                          "--ros-args", "-p", "tf_rate_hz:=100.0")
+    try:
+        pubs = graph.publishers(topics)
+        graph.wait_subscribed(pubs, proc)
+        for i in range(300):                                  # 1 kHz of stamps, 0.3 s
+            for k, topic in enumerate(topics):
+                m = make_msg(k, i)
+                m.header.stamp.sec, m.header.stamp.nanosec = divmod(i * 1_000_000, 10**9)
+                m.position = [0.01 * i + k, 0.5 - 0.02 * i]
+                if topic.startswith("/other"):
+                    m.name = ["a", "b"]
+                pubs[topic].publish(m)
+        for pub in pubs.values():
+            assert pub.wait_for_all_acked(rclpy.duration.Duration(seconds=10))
+    finally:
+        rc, err = stop(proc, signal.SIGINT)
+    assert rc == 0, err
+    with AnyReader([bag]) as reader:
+        counts = {c.topic: c.msgcount for c in reader.connections}
+    assert counts == {**{t: 300 for t in topics}, "/tf": 2 * 30, "/tf_static": 1,
+                      "/robot_description": 1}
+    assert check_bag_tf(bag) == {"plant": 2 * 30, "reference": 2 * 30}
+    assert "no TF for '/other'" in err and "not in it: ['a', 'b']" in err, err

@@ -56,3 +56,22 @@ def test_the_checks_catch_a_wrong_layout(tmp_path):
         ROOT / "layouts" / "single.foxglove.json", msgs))
     assert any("torque" in p for p in plotjuggler_problems(
         ROOT / "layouts" / "single.plotjuggler.xml", msgs))
+    # a bag without the reference arm's frames, and one without /robot_description
+    for m in msgs["/tf"]:
+        m.transforms = [t for t in m.transforms if not t.child_frame_id.startswith("reference/")]
+    msgs["/tf_static"] = []
+    problems = foxglove_problems(ROOT / "layouts" / "single.foxglove.json", msgs)
+    assert any("no TF frame for ['reference/base_link'" in p for p in problems), problems
+    del msgs["/robot_description"]
+    problems = foxglove_problems(ROOT / "layouts" / "single.foxglove.json", msgs)
+    assert any("topic /robot_description not in the bag" in p for p in problems), problems
+
+
+def test_the_layout_has_a_3d_panel_with_both_arms_and_torque_limits():
+    import json
+    doc = json.loads((ROOT / "layouts" / "single.foxglove.json").read_text())
+    arms = doc["configById"]["3D!run"]["layers"]
+    prefixes = sorted(x["framePrefix"] for x in arms.values() if x["layerId"] == "foxglove.Urdf")
+    assert prefixes == ["", "reference/"]
+    limits = doc["userNodes"]["torque_limits_run"]["sourceCode"]
+    assert "const limit = [100.0, 100.0];" in limits
