@@ -251,7 +251,9 @@ def run(args: argparse.Namespace) -> int:
             # the figures are drawn while the studies finish
             studies = None if running is None else (
                 lambda: running.results(main=[(scenario, result)]))
-            files = write_report([RunData.from_sim(result)], out, mode="offline",
+            run_data = RunData.from_sim(result)
+            run_data.robot_description = scenario_urdf(scenario)[0]
+            files = write_report([run_data], out, mode="offline",
                                  params=params, sensitivity_duration=STUDY_DURATION,
                                  studies=studies)
         if running is not None:

@@ -35,6 +35,9 @@ class RunData:
         When the points of the trajectories followed were due (s); empty for a sine.
     waypoints : ndarray, shape (K, n)
         Their positions (rad), NaN for joints a command did not name.
+    robot_description : str
+        The robot's URDF text (the scenario's, or the bag's ``/robot_description``); ""
+        when unknown (then the report draws no arm).
     """
 
     t: np.ndarray
@@ -49,6 +52,7 @@ class RunData:
     source: str = ""
     waypoint_t: np.ndarray = field(default_factory=lambda: np.zeros(0))
     waypoints: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))
+    robot_description: str = ""
 
     @classmethod
     def from_sim(cls, r: SimResult) -> RunData:

@@ -11,6 +11,7 @@ seconds).
 from __future__ import annotations
 
 import os
+import sys
 from pathlib import Path
 from typing import Any, Callable, Sequence
 
@@ -259,6 +260,83 @@ def waypoint_figure(run: RunData, path: Path) -> Path:
     return _save(fig, path)
 
 
+#: How many instants the arm strip shows.
+STRIP_INSTANTS = 6
+
+
+def strip_instants(t: np.ndarray, count: int = STRIP_INSTANTS) -> np.ndarray:
+    """Sample indices of ``count`` instants evenly spread over a run, first and last
+    included (fewer for a shorter run)."""
+    n = int(t.shape[0])
+    return np.unique(np.round(np.linspace(0, n - 1, min(count, n))).astype(int))
+
+
+def arm_points(run: RunData) -> tuple[Any, np.ndarray, np.ndarray, np.ndarray, list[tuple[int, int]]]:
+    """The arm strip's geometry from the run's URDF: ``(kinematics, instants, actual,
+    desired, edges)``; ``actual``/``desired`` of shape (k, links, 3) are the link origins at
+    the instants (m), from q and q_d by the forward kinematics of the bags' ``/tf``
+    (:mod:`ftc_control.core.dynamics.kinematics`); ``edges`` join parent and child link
+    indices.
+
+    Raises
+    ------
+    FtcError
+        If the URDF does not parse or its joints do not match the run's.
+    """
+    from ftc_control.core.dynamics.kinematics import Kinematics
+
+    kin = Kinematics(run.robot_description, f"the URDF of {run.scenario}")
+    sel = kin.selection(run.joints, f"the joints of {run.scenario}")
+    idx = strip_instants(run.t)
+    links = list(dict.fromkeys([kin.root] + [e.child for e in kin.moving + kin.fixed]))
+    actual = kin.link_positions(kin.full(run.q[idx], sel), links)
+    desired = kin.link_positions(kin.full(run.qd[idx], sel), links)
+    where = {name: i for i, name in enumerate(links)}
+    edges = [(where[e.parent], where[e.child]) for e in kin.moving + kin.fixed
+             if e.parent in where and e.child in where]
+    return kin, idx, actual, desired, edges
+
+
+def arm_strip_figure(run: RunData, path: Path) -> Path:
+    """The arm at a few instants, desired (q_d, dashed) against actual (q, solid), projected
+    on the plane in which its links move most (the two-link arm's x-y plane)."""
+    _, idx, actual, desired, edges = arm_points(run)
+    both = np.concatenate([actual, desired]).reshape(-1, 3)
+    spread = both.max(axis=0) - both.min(axis=0)
+    ax0, ax1 = sorted(np.argsort(spread)[-2:].tolist())
+    names = "xyz"
+    lo, hi = both.min(axis=0), both.max(axis=0)
+    pad = 0.08 * max(float(np.max(hi - lo)), 1e-3)
+    k = len(idx)
+    fig, axes = plt.subplots(1, k, figsize=(2.1 * k + 0.4, 2.6), squeeze=False)
+    for i, ax in enumerate(axes[0]):
+        for pts, style in ((actual[i], dict(color="tab:blue", ls="-", lw=2.2)),
+                           (desired[i], dict(color="tab:orange", ls="--", lw=1.6))):
+            for a, b in edges:
+                ax.plot([pts[a, ax0], pts[b, ax0]], [pts[a, ax1], pts[b, ax1]], **style)
+            ax.plot(pts[:, ax0], pts[:, ax1], "o", ms=3, color=style["color"])
+        ax.plot([actual[i, 0, ax0]], [actual[i, 0, ax1]], "ks", ms=5)
+        ax.set_xlim(lo[ax0] - pad, hi[ax0] + pad)
+        ax.set_ylim(lo[ax1] - pad, hi[ax1] + pad)
+        ax.set_aspect("equal")
+        ax.set_title(f"t = {run.t[idx[i]]:.2f} s", fontsize=9)
+        ax.set_xlabel(f"{names[ax0]} (m)", fontsize=8)
+        ax.tick_params(labelsize=7)
+        ax.xaxis.set_major_locator(ticker.MaxNLocator(3))
+        ax.yaxis.set_major_locator(ticker.MaxNLocator(3))
+        if i == 0:
+            ax.set_ylabel(f"{names[ax1]} (m)", fontsize=8)
+        else:
+            ax.set_yticklabels([])
+        ax.grid(alpha=0.3)
+    axes[0, 0].plot([], [], color="tab:blue", lw=2.2, label="actual q")
+    axes[0, 0].plot([], [], color="tab:orange", ls="--", lw=1.6, label="desired q_d")
+    fig.legend(loc="upper right", fontsize=8, ncol=2, frameon=False)
+    fig.suptitle(f"The arm: {title_of(run.scenario)}", x=0.02, ha="left", fontsize=10)
+    fig.subplots_adjust(left=0.07, right=0.99, bottom=0.2, top=0.78, wspace=0.08)
+    return _save(fig, path)
+
+
 class Drawing:
     """Figures drawn in forked worker processes while the caller goes on (:func:`draw`)."""
 
@@ -300,7 +378,7 @@ def draw(jobs: Sequence[tuple[Callable[..., list[Path]], tuple[Any, ...]]],
 
 def run_figures(run: RunData, outdir: Path) -> list[Path]:
     """The figures of one run, named ``<scenario>_<what>.png`` (``_waypoints`` for a run
-    that followed trajectory commands)."""
+    that followed trajectory commands, ``_arm`` the arm strip when the run has a URDF)."""
     outdir.mkdir(parents=True, exist_ok=True)
     s = run.scenario
     out = [velocity_figure(run, outdir / f"{s}_velocity.png"),
@@ -308,6 +386,12 @@ def run_figures(run: RunData, outdir: Path) -> list[Path]:
            torque_figure(run, outdir / f"{s}_torque.png")]
     if run.waypoint_t.size:
         out.append(waypoint_figure(run, outdir / f"{s}_waypoints.png"))
+    if run.robot_description:
+        from ftc_control.errors import FtcError
+        try:
+            out.append(arm_strip_figure(run, outdir / f"{s}_arm.png"))
+        except FtcError as exc:   # a URDF of other joints: the other figures still come
+            print(f"report: no arm strip for {s}: {exc}", file=sys.stderr)
     return out
 
 

@@ -34,6 +34,7 @@ TAU = "/ftc_controller/torque"
 LAT = "/plant/loop_latency"
 TRAJ = "/ftc_controller/joint_trajectory"
 CLOCK = "/clock"
+DESC = "/robot_description"
 
 
 def find_runs(topics: list[str]) -> list[str]:
@@ -148,7 +149,7 @@ def _runs(reader: BagReader, path: str | Path, labels: dict[str, str] | None
     runs = []
     latency = {}
     have = set(topics)
-    msgs = _Messages(reader, [p + t for p in prefixes for t in (GT, REF, EST, TAU, LAT, TRAJ)
+    msgs = _Messages(reader, [p + t for p in prefixes for t in (GT, REF, EST, TAU, LAT, TRAJ, DESC)
                               if p + t in have] + [c for c in (CLOCK, *(p + CLOCK for p in prefixes))
                                                    if c in have])
     for prefix in prefixes:
@@ -180,12 +181,24 @@ def _runs(reader: BagReader, path: str | Path, labels: dict[str, str] | None
         tau[-1] = _field(tau_cmd, stamps[-1:], "effort", n)[0] if tau_cmd else applied[-1]
         tau = np.where(np.isfinite(tau), tau, 0.0)
         wt, wq = _waypoints(reader, prefix, stamps, joints, qd, vd, msgs)
+        desc = msgs.of(prefix + DESC)
         runs.append(RunData(stamps * 1e-9, q, v, qd, vd, p2, tau, joints, label, str(path),
-                            waypoint_t=wt, waypoints=wq))
+                            waypoint_t=wt, waypoints=wq,
+                            robot_description=_description(reader, desc)))
         lat = latency_of(reader, prefix, msgs.of(prefix + LAT))
         if lat is not None:
             latency[label] = lat
     return runs, latency
+
+
+def _description(reader: BagReader, rows: list[tuple[str, int, bytes]]) -> str:
+    """The URDF text of a run's ``/robot_description`` (its last message), "" if none."""
+    if not rows:
+        return ""
+    try:
+        return str(reader.deserialize(rows[-1][2], "std_msgs/msg/String").data)
+    except FtcBagError:
+        return ""
 
 
 def trajectory_topics(reader: BagReader) -> list[str]:

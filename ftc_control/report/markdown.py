@@ -250,7 +250,9 @@ def write_report(runs: Sequence[RunData], outdir: Path, *,
            f"{runs[0].metrics()['settling_tolerance_rad']:g} rad from then on, held at least "
            f"{runs[0].metrics()['settling_min_hold_s']:g} s before the end) and peak torque use "
            "the whole run. Figures: `<scenario>_velocity.png` (paper's Fig. 2/5), "
-           "`<scenario>_tracking_error.png` (Fig. 3/6), `<scenario>_torque.png` (Fig. 4/7).", ""]
+           "`<scenario>_tracking_error.png` (Fig. 3/6), `<scenario>_torque.png` (Fig. 4/7), "
+           "`<scenario>_arm.png` (the arm at six instants, desired q_d dashed against actual "
+           "q, from the URDF's forward kinematics, as the bag's /tf draws it).", ""]
     md += ["## Metrics", "",
            "| scenario | joint | RMS e (rad) | max e (rad) | settling (s) | RMS p̂2 err (rad/s) "
            "| peak τ (N·m) | τ total variation (N·m) |", "|---|---|---|---|---|---|---|---|"]

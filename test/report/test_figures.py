@@ -133,3 +133,37 @@ def test_figures_draw_the_envelope_of_all_the_samples(monkeypatch, which):
             total_kept += xd.size
             total_all += xf.size
     assert total_kept < 0.25 * total_all        # and it did decimate
+
+
+def _two_link_run(joints=("joint1", "joint2")) -> RunData:
+    t = np.linspace(0.0, 2.0, 201)
+    q = np.stack([np.sin(2 * np.pi * t), 0.5 * np.cos(t)], axis=1)
+    qd = q + 0.05
+    z = np.zeros_like(q)
+    urdf = (Path(__file__).resolve().parents[2] / "config" / "two_link.urdf").read_text()
+    return RunData(t, q, z, qd, z, z, z, list(joints), "oftc1", "test", robot_description=urdf)
+
+
+def test_arm_strip_draws_the_forward_kinematics_of_q_and_qd(tmp_path):
+    run = _two_link_run()
+    kin, idx, actual, desired, edges = F.arm_points(run)
+    assert idx.tolist() == [0, 40, 80, 120, 160, 200]
+    for pts, q in ((actual, run.q[idx]), (desired, run.qd[idx])):
+        # base_link and link1 at the base, link2 at the elbow, the tip (l1 = l2 = 0.2 m)
+        elbow = 0.2 * np.stack([np.cos(q[:, 0]), np.sin(q[:, 0])], axis=1)
+        tip = elbow + 0.2 * np.stack([np.cos(q.sum(1)), np.sin(q.sum(1))], axis=1)
+        assert np.allclose(pts[:, :2, :2], 0) and np.allclose(pts[:, 2, :2], elbow)
+        assert np.allclose(pts[:, -1, :2], tip) and np.allclose(pts[..., 2], 0)
+    assert edges == [(0, 1), (1, 2), (2, 3)]
+    path = F.arm_strip_figure(run, tmp_path / "arm.png")
+    assert path.stat().st_size > 10_000
+    assert [p.name for p in F.run_figures(run, tmp_path)][-1] == "oftc1_arm.png"
+
+
+def test_no_arm_strip_without_a_urdf_or_with_other_joints(tmp_path, capsys):
+    run = _two_link_run()
+    run.robot_description = ""
+    assert not any(p.name.endswith("_arm.png") for p in F.run_figures(run, tmp_path / "a"))
+    other = _two_link_run(("shoulder", "elbow"))
+    assert not any(p.name.endswith("_arm.png") for p in F.run_figures(other, tmp_path / "b"))
+    assert "no arm strip for oftc1" in capsys.readouterr().err
