@@ -363,6 +363,16 @@ def run_scenarios(graph: Graph, monitor: Monitor, scenarios: list[Scenario],
         progress(sum(s.progress(monitor) for s in scenarios) / len(scenarios))
 
 
+def _recorder_urdf(files: Any) -> list[str]:
+    """The recorder's ``--ros-args`` for the scenarios' URDF (its /tf, /robot_description):
+    the first scenario's ``urdf_path``, none for the two-link arm (the recorder's default)."""
+    for path in files:
+        urdf = load_scenario_with(path).params["plant_simulator"].get("urdf_path", "")
+        if urdf:
+            return ["--ros-args", "-p", f"urdf_path:={urdf}"]
+    return []
+
+
 def run(args: argparse.Namespace) -> int:
     """Run ``ftc demo``."""
     from ftc_control.report.from_bag import runs_from_bag
@@ -433,7 +443,8 @@ def run(args: argparse.Namespace) -> int:
     live.__enter__()
     try:
         graph.start("bag_recorder", MODULES["bag_recorder"],
-                    ["-o", str(bag), "--exclude", r"(^|/)(rosout|parameter_events)$"])
+                    ["-o", str(bag), "--exclude", r"(^|/)(rosout|parameter_events)$",
+                     *_recorder_urdf(files_of.values())])
         progress(0.0)
         scenarios = [Scenario(name, files_of[name], f"/{name}" if namespaced else "",
                               duration, trajectory) for name, _src in chosen]
