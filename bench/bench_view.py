@@ -50,8 +50,9 @@ SUBPROTOCOL = "foxglove.sdk.v1"
 class Client:
     """A Foxglove WebSocket client in a thread: subscribes to every advertised channel."""
 
-    def __init__(self, port: int) -> None:
+    def __init__(self, port: int, watch: list[str] | None = None) -> None:
         self.port = port
+        self.watch = watch
         self.counts: dict[str, int] = {}
         self.stop = threading.Event()
         self.error: BaseException | None = None
@@ -82,6 +83,8 @@ class Client:
                     if msg.get("op") == "advertise":
                         subs = []
                         for c in msg["channels"]:
+                            if self.watch and c["topic"] not in self.watch:
+                                continue
                             topics[next_id] = c["topic"]
                             subs.append({"id": next_id, "channelId": c["id"]})
                             next_id += 1
@@ -96,8 +99,9 @@ class Client:
         return self.counts
 
 
-def start_view(env: dict) -> tuple[subprocess.Popen, int]:
-    proc = subprocess.Popen([sys.executable, "-m", "ftc_control.cli.view", "--port", "0"],
+def start_view(env: dict, extra: list[str]) -> tuple[subprocess.Popen, int]:
+    proc = subprocess.Popen([sys.executable, "-m", "ftc_control.cli.view", "--port", "0",
+                             *extra],
                             env=env, stderr=subprocess.PIPE, stdout=subprocess.DEVNULL, text=True)
     line = proc.stderr.readline()
     m = re.search(r"ws://127\.0\.0\.1:(\d+)", line)
@@ -108,7 +112,8 @@ def start_view(env: dict) -> tuple[subprocess.Popen, int]:
     return proc, int(m.group(1))
 
 
-def run_once(params: Path, duration: float, logdir: Path, view: bool
+def run_once(params: Path, duration: float, logdir: Path, view: bool,
+             extra: list[str] | None = None, watch: list[str] | None = None
              ) -> tuple[tuple[float, float, float], dict[str, int]]:
     env = dict(os.environ)
     env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
@@ -117,8 +122,8 @@ def run_once(params: Path, duration: float, logdir: Path, view: bool
     counts: dict[str, int] = {}
     try:
         if view:
-            proc, port = start_view(env)
-            client = Client(port)
+            proc, port = start_view(env, extra or [])
+            client = Client(port, watch)
         with Graph(logdir, env) as g:
             g.start("velocity_observer", MODS["velocity_observer"], ros)
             g.start("ftc_controller", MODS["ftc_controller"], ros)
@@ -151,6 +156,10 @@ def main() -> int:
     ap.add_argument("--scenario", default="oftc1")
     ap.add_argument("--duration", type=float, default=5.0)
     ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--watch", nargs="+", metavar="TOPIC",
+                    help="the client subscribes to these channels only (default: all)")
+    ap.add_argument("--view-args", default="", metavar="ARGS",
+                    help="more options of ftc view, e.g. '--reliable'")
     args = ap.parse_args()
     os.environ.setdefault("ROS_DOMAIN_ID", "126")
     rows: dict[str, list[tuple[float, float, float]]] = {"none": [], "view": []}
@@ -162,7 +171,7 @@ def main() -> int:
         for i in range(args.repeat):
             for setup in ("none", "view"):
                 lat, counts = run_once(params, args.duration, Path(tmp) / f"{setup}-{i}",
-                                       setup == "view")
+                                       setup == "view", args.view_args.split(), args.watch)
                 rows[setup].append(lat)
                 seen = (f", the client got {sum(counts.values())} messages "
                         f"({counts.get('/tf', 0)} /tf, "
@@ -171,7 +180,8 @@ def main() -> int:
                 print(f"  run {i + 1}/{args.repeat} {setup}: p50 {lat[0]:.3f} ms, p99 "
                       f"{lat[1]:.3f} ms, late {lat[2]:.2f} %{seen}", file=sys.stderr, flush=True)
     print(f"scenario {args.scenario}, realtime 1 kHz, {args.duration:g} s per run, "
-          f"{args.repeat} runs per set-up, interleaved; load average "
+          f"{args.repeat} runs per set-up, interleaved; view {args.view_args or 'default'}, "
+          f"watching {' '.join(args.watch) if args.watch else 'every channel'}; load average "
           f"{os.getloadavg()[0]:.2f}, {os.cpu_count()} cores")
     late = {}
     for setup, r in rows.items():

@@ -10,13 +10,17 @@ arm from ``/plant/ground_truth`` or ``/joint_states``, the reference arm under
 
 What it costs the control loop: a ROS topic is subscribed only while a Foxglove client is
 subscribed to its channel (or to the ``/tf`` its arm drives), serialized (``raw=True``:
-the bytes go to the socket undecoded), with the QoS its publishers offer (reliable only if
-all are, transient local only if all are) and a shallow history: a reliable publisher keeps
-its history whatever the view does, so a slow view loses messages and never holds back a
-publisher. A callback takes every message already waiting (one wake-up per burst), the
-process runs at a lower priority (``--nice``, default 10), and the sockets are served by
-the SDK's own threads, outside the GIL. ``bench/bench_view.py`` measures the 1 kHz loop's
-late share with and without it.
+the bytes go to the socket undecoded), with a QoS matched to its publishers' (transient
+local only if all are, as foxglove_bridge does) and a shallow history. Reliability: the
+transient-local topics (``/robot_description``: low rate, and their history must arrive)
+are reliable when all publishers are; the others best effort unless ``--reliable``: a
+reliable subscription of the loop's 1 kHz topics makes their publishers process its
+acknowledgements on the loop's critical path, which ``bench/bench_view.py`` measured at
+about 10 times the late periods (0.42 % against 0.04 %), best effort at none (0.09 % both).
+A viewer that falls behind loses messages; it never holds back a publisher. A callback takes
+every message already waiting (one wake-up per burst), the process runs at a lower priority
+(``--nice``, default 10), and the sockets are served by the SDK's own threads, outside the
+GIL.
 
 Transient-local topics (``/robot_description``, ``/tf_static``, and any such topic of the
 graph) are sent again when a client subscribes (three times over a second: the SDK may
@@ -61,6 +65,12 @@ def _add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--nice", type=int, default=10, metavar="N",
                    help="run at this niceness increment, below the control nodes (default: 10; "
                         "0: unchanged)")
+    p.add_argument("--reliable", action="store_true",
+                   help="subscribe reliable wherever every publisher is (foxglove_bridge's "
+                        "rule); default: only the transient-local topics, the others best "
+                        "effort, which spares the control loop's publishers the "
+                        "acknowledgements (bench/bench_view.py: reliable made 10 times the "
+                        "late periods at 1 kHz)")
     p.add_argument("--quiet", action="store_true", help="no messages but errors")
 
 
@@ -71,9 +81,10 @@ def register(subparsers: Any) -> argparse.ArgumentParser:
         description="A Foxglove WebSocket server for the running ROS graph: every topic with "
                     "its ROS 2 schema (ros2msg, cdr), plus /tf, /tf_static and "
                     "/robot_description of the arm (the plant's and the reference's) computed "
-                    "from the URDF. Start it beside 'ftc demo', 'ftc sim --mode realtime' or a "
-                    "real robot, then in Foxglove: Open connection > Foxglove WebSocket > "
-                    "ws://ADDRESS:PORT, and load layouts/single.foxglove.json. Topics are "
+                    "from the URDF. Start it beside 'ftc demo' (lockstep or --mode realtime), "
+                    "the nodes started by hand, or a real robot, then in Foxglove: Open "
+                    "connection > Foxglove WebSocket > ws://ADDRESS:PORT, and load "
+                    "layouts/single.foxglove.json. Topics are "
                     "subscribed only while a client watches them.",
         epilog="example: ftc view                                  # the demo's two-link arm\n"
                "         ftc view --urdf ur10e.urdf --port 8766     # a real UR10e's "
@@ -281,8 +292,11 @@ def make_view_node(context: Any, options: argparse.Namespace, kin: Any, fox: Any
             infos = self.get_publishers_info_by_topic(topic)
             offered = [bag_qos.from_rclpy(i.qos_profile) for i in infos]
             holder: list[Any] = []
-            sub = self.create_subscription(cls, topic, self._callback(topic, cls, holder),
-                                           bag_qos.adapted_profile(offered, depth=DEPTH),
+            qos = bag_qos.adapted_profile(offered, depth=DEPTH)
+            if not options.reliable and topic not in self.latching:
+                from rclpy.qos import ReliabilityPolicy
+                qos.reliability = ReliabilityPolicy.BEST_EFFORT
+            sub = self.create_subscription(cls, topic, self._callback(topic, cls, holder), qos,
                                            raw=True)
             holder.append(sub)
             self.subs[topic] = sub
