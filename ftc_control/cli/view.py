@@ -123,6 +123,24 @@ class _Listener:
             return set(self.watchers), fresh
 
 
+def subscription_qos(offered: list[dict[str, Any]], reliable: bool = False) -> Any:
+    """The view's rclpy QoS for a topic whose publishers offer ``offered`` (version-9 dicts).
+
+    Transient local only if every publisher is (then reliable if every publisher is: the
+    history must arrive); a volatile topic best effort, or with ``reliable`` reliable if every
+    publisher is (foxglove_bridge's rule); keep last :data:`DEPTH`.
+    """
+    from rclpy.qos import ReliabilityPolicy
+
+    from ftc_control.nodes import bag_qos
+
+    qos = bag_qos.adapted_profile(offered, depth=DEPTH)
+    latched = bool(offered) and all(p["durability"] == "transient_local" for p in offered)
+    if not (reliable or latched):
+        qos.reliability = ReliabilityPolicy.BEST_EFFORT
+    return qos
+
+
 def start_server(address: str, port: int, context: Any, listener: Any) -> Any:
     """Start the SDK's WebSocket server; a port in use is an FtcError naming it."""
     import foxglove
@@ -292,11 +310,8 @@ def make_view_node(context: Any, options: argparse.Namespace, kin: Any, fox: Any
             infos = self.get_publishers_info_by_topic(topic)
             offered = [bag_qos.from_rclpy(i.qos_profile) for i in infos]
             holder: list[Any] = []
-            qos = bag_qos.adapted_profile(offered, depth=DEPTH)
-            if not options.reliable and topic not in self.latching:
-                from rclpy.qos import ReliabilityPolicy
-                qos.reliability = ReliabilityPolicy.BEST_EFFORT
-            sub = self.create_subscription(cls, topic, self._callback(topic, cls, holder), qos,
+            sub = self.create_subscription(cls, topic, self._callback(topic, cls, holder),
+                                           subscription_qos(offered, options.reliable),
                                            raw=True)
             holder.append(sub)
             self.subs[topic] = sub
@@ -304,8 +319,8 @@ def make_view_node(context: Any, options: argparse.Namespace, kin: Any, fox: Any
         def _callback(self, topic: str, cls: Any, holder: list[Any]) -> Any:
             channel = self.channels[topic]
             role = self.roles.get(topic)
-            run = self._drives(topic)
-            tf_channel = self.channels[run.tf_topic] if run is not None else None
+            run0 = self._drives(topic)
+            tf_channel = self.channels[run0.tf_topic] if run0 is not None else None
             latching = topic in self.latching
             is_clock = topic == "/clock"
 
@@ -319,7 +334,10 @@ def make_view_node(context: Any, options: argparse.Namespace, kin: Any, fox: Any
                 channel.log(data, log_time=log)
                 if latching:
                     self.latched[topic] = data
-                if run is not None and tf_channel.has_sinks():
+                # the arm's best source may have appeared since (ground truth after
+                # /joint_states): asked again each time, a few dict lookups
+                run = self._drives(topic) if role is not None else None
+                if run is not None and tf_channel is not None and tf_channel.has_sinks():
                     try:
                         out = run.messages(role[1], data)
                     except FtcInputError as exc:

@@ -19,7 +19,6 @@ from ftc_control.cli.launch import Graph
 from ftc_control.core.simulation.scenario import scenario_path
 from ftc_testing.tf_check import check_tf_messages
 
-pytestmark = pytest.mark.slow
 ROOT = Path(__file__).resolve().parents[2]
 #: The subprotocol foxglove-sdk 0.30's server accepts (the Foxglove WebSocket protocol; the
 #: SDK names it foxglove.sdk.v1, older servers foxglove.websocket.v1).
@@ -79,6 +78,7 @@ async def watch(port: int, seconds: float) -> tuple[dict, dict]:
     return channels, msgs
 
 
+@pytest.mark.slow
 def test_view_serves_the_live_scenario_with_tf(ros_env, tmp_path):
     params = scenario_path("oftc1")
     view, port = start_view(ros_env, "--port", "0", "--duration", "120")
@@ -112,3 +112,27 @@ def test_view_serves_the_live_scenario_with_tf(ros_env, tmp_path):
     # 50 Hz of header stamps per arm: about one /tf in 20 ground-truth messages
     n_tf, n_truth = len(msgs["/tf"]), len(msgs["/plant/ground_truth"])
     assert 2 * n_truth / 25 < n_tf < 2 * n_truth / 15 + 4, (n_tf, n_truth)
+
+
+@pytest.mark.parametrize("offered, reliable, want", [
+    ([("reliable", "volatile")], False, ("best_effort", "volatile")),
+    ([("reliable", "volatile")], True, ("reliable", "volatile")),
+    ([("reliable", "transient_local")], False, ("reliable", "transient_local")),
+    ([("reliable", "transient_local"), ("reliable", "volatile")], False,
+     ("best_effort", "volatile")),
+    ([("best_effort", "volatile")], True, ("best_effort", "volatile")),
+    ([("best_effort", "transient_local")], False, ("best_effort", "transient_local")),
+])
+def test_subscription_qos_matches_the_publishers(offered, reliable, want):
+    from rclpy.qos import DurabilityPolicy, ReliabilityPolicy
+
+    from ftc_control.bags.qos import default_profile
+    from ftc_control.cli.view import DEPTH, subscription_qos
+
+    profiles = [default_profile(reliable=r == "reliable", transient_local=d == "transient_local")
+                for r, d in offered]
+    qos = subscription_qos(profiles, reliable)
+    rel = {ReliabilityPolicy.RELIABLE: "reliable", ReliabilityPolicy.BEST_EFFORT: "best_effort"}
+    dur = {DurabilityPolicy.VOLATILE: "volatile",
+           DurabilityPolicy.TRANSIENT_LOCAL: "transient_local"}
+    assert (rel[qos.reliability], dur[qos.durability], qos.depth) == (*want, DEPTH)
