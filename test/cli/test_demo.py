@@ -103,9 +103,15 @@ def test_readme_demo_short(tmp_path: Path, ros_env: dict) -> None:
     assert foxglove_problems(layouts / "demo_all.foxglove.json", msgs) == []
     assert plotjuggler_problems(layouts / "demo_all.plotjuggler.xml", msgs) == []
     pngs = sorted(out.glob("*.png"))
-    assert len(pngs) == 4 * 3 + 3
+    assert len(pngs) == 4 * 4 + 3                # velocity, error, torque, arm; comparisons
     for p in pngs:
         _check_png(p)
+    # each namespace's /tf: both arms, under its prefix, equal to FK of what was recorded
+    from ftc_testing.tf_check import check_bag_tf
+    for name in SCENARIOS:
+        counts = check_bag_tf(out / "bag", f"/{name}/plant/ground_truth",
+                              f"/{name}/ftc_controller/reference", ns=f"/{name}")
+        assert counts["plant"] >= 2 * 60 and counts["reference"] >= 2 * 60, (name, counts)
 
 
 def test_single_scenario_demo_uses_the_contract_topics(tmp_path: Path, ros_env: dict) -> None:
