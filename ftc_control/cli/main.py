@@ -83,7 +83,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         return int(func(args) or 0)
     except FtcError as exc:
-        print(f"ftc {args.command}: error: {exc}", file=sys.stderr)
+        name = " ".join(w for w in (args.command, getattr(args, "bag_command", None)) if w)
+        print(f"ftc {name}: error: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print(f"ftc {args.command}: interrupted", file=sys.stderr)

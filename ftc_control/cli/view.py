@@ -16,7 +16,8 @@ transient-local topics (``/robot_description``: low rate, and their history must
 are reliable when all publishers are; the others best effort unless ``--reliable``: a
 reliable subscription of the loop's 1 kHz topics makes their publishers process its
 acknowledgements on the loop's critical path, which ``bench/bench_view.py`` measured at
-about 10 times the late periods (0.42 % against 0.04 %), best effort at none (0.09 % both).
+about 10 times the late periods (0.42 % against 0.04 %), best effort at none that runs of
+5 s resolve (0.07 % against 0.06 %).
 A viewer that falls behind loses messages; it never holds back a publisher. A callback takes
 every message already waiting (one wake-up per burst), the process runs at a lower priority
 (``--nice``, default 10), and the sockets are served by the SDK's own threads, outside the

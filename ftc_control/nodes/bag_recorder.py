@@ -127,7 +127,13 @@ def build_parser() -> argparse.ArgumentParser:
         description="Record ROS 2 topics to a rosbag2 bag (metadata v9, MCAP storage, "
                     "serialized CDR messages). Stop with Ctrl-C or SIGTERM: the bag is "
                     "finalized. ROS arguments go after --ros-args.",
-        epilog="example: bag_recorder -o run1/bag --exclude '^/rosout$' --compression zstd")
+        epilog="It also writes /tf (the plant's arm and the reference arm, from the URDF), "
+               "/tf_static and /robot_description; ROS parameters record_tf (true), "
+               "tf_rate_hz (50), urdf_path, robot_description (default: the two-link arm's "
+               "config/two_link.urdf).\n"
+               "example: bag_recorder -o run1/bag --exclude '^/rosout$' --compression zstd\n"
+               "         bag_recorder -o run1/bag --ros-args -p urdf_path:=robot.urdf",
+        formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("-o", "--output", required=True, metavar="DIR",
                    help="bag directory to create (must not exist)")
     p.add_argument("topics", nargs="*", metavar="TOPIC",
