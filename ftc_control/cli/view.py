@@ -25,8 +25,8 @@ GIL.
 
 Transient-local topics (``/robot_description``, ``/tf_static``, and any such topic of the
 graph) are sent again when a client subscribes (three times over a second: the SDK may
-attach the subscription after telling us), as a late-joining ROS subscriber would get them. With a root ``/clock`` (lockstep, simulated time) the server also
-broadcasts that time (the SDK's ``Time`` capability) and logs messages at it, so that
+attach the subscription after telling us), as a late-joining ROS subscriber would get them.
+With a root ``/clock`` (lockstep, simulated time) the server also broadcasts that time (the SDK's ``Time`` capability) and logs messages at it, so that
 Foxglove's clock is the simulation's.
 """
 from __future__ import annotations

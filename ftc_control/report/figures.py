@@ -271,7 +271,8 @@ def strip_instants(t: np.ndarray, count: int = STRIP_INSTANTS) -> np.ndarray:
     return np.unique(np.round(np.linspace(0, n - 1, min(count, n))).astype(int))
 
 
-def arm_points(run: RunData) -> tuple[Any, np.ndarray, np.ndarray, np.ndarray, list[tuple[int, int]]]:
+def arm_points(run: RunData
+               ) -> tuple[Any, np.ndarray, np.ndarray, np.ndarray, list[tuple[int, int]]]:
     """The arm strip's geometry from the run's URDF: ``(kinematics, instants, actual,
     desired, edges)``; ``actual``/``desired`` of shape (k, links, 3) are the link origins at
     the instants (m), from q and q_d by the forward kinematics of the bags' ``/tf``
