@@ -16,7 +16,6 @@ is kept between calls.
 """
 from __future__ import annotations
 
-import math
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass
 from typing import Any, Sequence
@@ -290,10 +289,3 @@ class Kinematics:
     def fixed_transforms(self) -> Transforms:
         """The transforms of the fixed joints (``/tf_static``), one instant."""
         return self._edges(self.fixed, self.locked)
-
-    def lengths(self) -> float:
-        """The arm's reach at its locked configuration (m): the largest distance of a link
-        origin from the root's, at least 0.1 (for the scale of a drawing)."""
-        pos = self.link_positions(self.locked)
-        reach = float(np.max(np.linalg.norm(pos, axis=-1))) if pos.size else 0.0
-        return max(reach, 0.1) if math.isfinite(reach) else 0.1
