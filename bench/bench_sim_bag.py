@@ -98,13 +98,14 @@ def main() -> None:
         def fresh() -> Path:
             return tmp / f"b{next(counter)}"
 
-        n = write_sim_bag(result, sc, fresh())
+        n = write_sim_bag(result, sc, fresh(), tf_rate_hz=None)
         blobs: dict[str, list[bytes]] = {t: [] for t in TOPICS}
         with BagReader(tmp / "b0") as reader:   # the messages ftc sim wrote, as bytes
             for topic, _, _, data in reader.messages():
                 blobs[topic].append(bytes(data))
         stamps = result.stamp_ns
-        t_sim = best(lambda: write_sim_bag(result, sc, fresh()), args.repeat)
+        t_sim = best(lambda: write_sim_bag(result, sc, fresh(), tf_rate_hz=None), args.repeat)
+        t_tf = best(lambda: write_sim_bag(result, sc, fresh()), args.repeat)
         t_floor = best(lambda: floor_mcap(fresh().with_suffix(".mcap"), TOPICS, SAMPLE_ORDER,
                                           stamps, blobs), args.repeat)
         t_old = best(lambda: per_message(fresh(), result, sc), args.repeat)
@@ -113,7 +114,8 @@ def main() -> None:
     print(f"ftc sim bag, {args.params}, {args.duration:g} s: {n} messages, best of "
           f"{args.repeat}")
     print(f"{'what':<52}{'time [s]':>9}{'us/msg':>9}{'vs floor':>10}")
-    for what, t in (("ftc sim: write_sim_bag (serialize + write)", t_sim),
+    for what, t in (("ftc sim: write_sim_bag (serialize + write), no /tf", t_sim),
+                    ("ftc sim: write_sim_bag with /tf at 50 Hz (issue 27)", t_tf),
                     ("floor: mcap Writer.add_message, same messages", t_floor),
                     ("before: encoder + BagWriter.write per message", t_old)):
         print(f"{what:<52}{t:9.3f}{t / n * 1e6:9.2f}{t / t_floor:10.2f}")

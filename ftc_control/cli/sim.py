@@ -109,7 +109,7 @@ def tf_messages(result: SimResult, scenario: ScenarioFile, rate_hz: float
 
 
 def write_sim_bag(result: SimResult, scenario: ScenarioFile, path: Path,
-                  tf_rate_hz: float = 50.0) -> int:
+                  tf_rate_hz: float | None = 50.0) -> int:
     """Write a simulation to a rosbag2 MCAP bag with the contract's topics; returns #messages.
 
     Each sample ``k`` gives one message per topic, stamped (header and log time) with the
@@ -118,7 +118,8 @@ def write_sim_bag(result: SimResult, scenario: ScenarioFile, path: Path,
     and handed to the mcap writer sample by sample (:meth:`BagWriter.write_rows`):
     ``bench/bench_sim_bag.py`` compares the whole with the mcap writer alone. ``/tf``,
     ``/tf_static`` and ``/robot_description`` (:func:`tf_messages`) follow their sample's
-    messages. A bag that fails while being written is removed.
+    messages (none with ``tf_rate_hz=None``). A bag that fails while being written is
+    removed.
     """
     from ftc_control.bags.qos import default_profile
     from ftc_control.bags.writer import BagWriter
@@ -158,7 +159,7 @@ def write_sim_bag(result: SimResult, scenario: ScenarioFile, path: Path,
         for stamp, cmd in result.commands:
             k = int(np.searchsorted(stamps, int(stamp)))
             commands.setdefault(k, []).append(to_cdr(cmd))
-    after = tf_messages(result, scenario, tf_rate_hz)
+    after = {} if tf_rate_hz is None else tf_messages(result, scenario, tf_rate_hz)
     try:
         with BagWriter(path, chunk_duration_s=None) as bag:
             for topic, msgtype in TOPICS.items():
