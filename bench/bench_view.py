@@ -72,6 +72,7 @@ class Client:
                                       subprotocols=[SUBPROTOCOL], proxy=None,
                                       max_size=None) as ws:
             topics: dict[int, str] = {}
+            subscribed: set[int] = set()
             next_id = 0
             while not self.stop.is_set():
                 try:
@@ -83,12 +84,16 @@ class Client:
                     if msg.get("op") == "advertise":
                         subs = []
                         for c in msg["channels"]:
-                            if self.watch and c["topic"] not in self.watch:
+                            if (self.watch and c["topic"] not in self.watch) or \
+                                    c["id"] in subscribed:
                                 continue
+                            subscribed.add(c["id"])
                             topics[next_id] = c["topic"]
                             subs.append({"id": next_id, "channelId": c["id"]})
                             next_id += 1
-                        await ws.send(json.dumps({"op": "subscribe", "subscriptions": subs}))
+                        if subs:
+                            await ws.send(json.dumps({"op": "subscribe",
+                                                      "subscriptions": subs}))
                 elif frame[0] == 1:
                     topic = topics.get(int.from_bytes(frame[1:5], "little"), "?")
                     self.counts[topic] = self.counts.get(topic, 0) + 1
@@ -108,7 +113,9 @@ def start_view(env: dict, extra: list[str]) -> tuple[subprocess.Popen, int]:
     if m is None:
         proc.kill()
         raise SystemExit(f"ftc view did not start: {line}")
-    threading.Thread(target=proc.stderr.read, daemon=True).start()   # keep the pipe drained
+    said: list[str] = []
+    threading.Thread(target=lambda: said.extend(proc.stderr), daemon=True).start()
+    proc.said = said   # type: ignore[attr-defined]   # what it logs: warnings are reported
     return proc, int(m.group(1))
 
 
@@ -142,6 +149,9 @@ def run_once(params: Path, duration: float, logdir: Path, view: bool,
         if proc is not None:
             proc.terminate()
             proc.wait(20)
+            for line in proc.said:
+                if "WARN" in line or "rror" in line:
+                    print(f"  ftc view: {line.rstrip()}", file=sys.stderr)
     if status != 0:
         raise SystemExit(f"plant_simulator failed ({status}):\n{log[-2000:]}")
     m = LATENCY.search(log)
