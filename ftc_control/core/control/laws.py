@@ -33,6 +33,7 @@ from numba import njit
 from ftc_control.core.functions import sat, sig
 from ftc_control.core.implicit import sig_sgn_inclusion
 from ftc_control.core.dynamics.model import RobotModel, TwoLinkArm, two_link_inverse
+from ftc_control.core.dynamics.urdf import UrdfModel
 from ftc_control.core.spec import diagonal_gain
 from ftc_control.errors import FtcParameterError
 
@@ -372,8 +373,11 @@ class Controller:
 
     def _torque(self, q: np.ndarray, v: np.ndarray, u: np.ndarray) -> np.ndarray:
         model = self.model
+        # the compiled kernels of the model (the ones the compiled closed loop calls)
         if isinstance(model, TwoLinkArm):
             tau = two_link_inverse(model.theta, q, v, u)
+        elif isinstance(model, UrdfModel):
+            tau = model.compiled_inverse(q, v, u)
         else:
             tau = model.inverse(q, v, u)
         lim = self.config.arrays["max_effort"]

@@ -461,3 +461,52 @@ def tree_rk4(tree: Tree, q: np.ndarray, v: np.ndarray, tau: np.ndarray, t0: floa
         x[:] = np.nan
         y[:] = np.nan
     return x, y
+
+
+# --- the same kernels in a model's own joint order ---------------------------------------------
+# A URDF model's arrays are in the scenario's joint order; the tree's are in Pinocchio's. ``order``
+# holds the tree index of each of the scenario's joints (UrdfModel.order): a permutation, so these
+# compute exactly what the kernels above compute.
+
+@njit(cache=True)
+def to_tree(x: np.ndarray, order: np.ndarray) -> np.ndarray:
+    """``x`` (scenario order) in the tree's order: ``out[order[i]] = x[i]``."""
+    out = np.empty(x.shape[0])
+    for i in range(x.shape[0]):
+        out[order[i]] = x[i]
+    return out
+
+
+@njit(cache=True)
+def from_tree(x: np.ndarray, order: np.ndarray) -> np.ndarray:
+    """``x`` (tree order) in the scenario's order: ``out[i] = x[order[i]]``."""
+    out = np.empty(x.shape[0])
+    for i in range(x.shape[0]):
+        out[i] = x[order[i]]
+    return out
+
+
+@njit(cache=True)
+def ordered_inverse(tree: Tree, order: np.ndarray, q: np.ndarray, v: np.ndarray,
+                    a: np.ndarray) -> np.ndarray:
+    """:func:`tree_inverse` with q, v, a and τ in the scenario's order (N·m), shape (n,)."""
+    return from_tree(tree_inverse(tree, to_tree(q, order), to_tree(v, order),
+                                  to_tree(a, order)), order)
+
+
+@njit(cache=True)
+def ordered_forward(tree: Tree, order: np.ndarray, q: np.ndarray, v: np.ndarray,
+                    tau: np.ndarray) -> np.ndarray:
+    """:func:`tree_forward` with q, v, τ and q̈ in the scenario's order (rad/s²), shape (n,)."""
+    return from_tree(tree_forward(tree, to_tree(q, order), to_tree(v, order),
+                                  to_tree(tau, order)), order)
+
+
+@njit(cache=True)
+def ordered_rk4(tree: Tree, order: np.ndarray, q: np.ndarray, v: np.ndarray, tau: np.ndarray,
+                t0: float, dt: float, nsub: int, dist_amp: np.ndarray, dist_omega: float
+                ) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`tree_rk4` with every array in the scenario's order."""
+    qo, vo = tree_rk4(tree, to_tree(q, order), to_tree(v, order), to_tree(tau, order), t0, dt,
+                      nsub, to_tree(dist_amp, order), dist_omega)
+    return from_tree(qo, order), from_tree(vo, order)

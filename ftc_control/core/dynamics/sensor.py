@@ -15,6 +15,7 @@ from dataclasses import dataclass
 from typing import Any, Callable
 
 import numpy as np
+from numba import njit
 
 from ftc_control.core.spec import ParamSpec
 from ftc_control.errors import FtcInputError, FtcParameterError
@@ -79,6 +80,13 @@ class SensorConfig:
         return 0.0 if self.counts_per_rev == 0 else 2.0 * math.pi / self.counts_per_rev
 
 
+@njit(cache=True)
+def round_to_quantum(q: np.ndarray, quantum: float) -> np.ndarray:
+    """``round(q / Δ) · Δ`` (halves to even), shape (n,): the quantization of
+    :func:`quantize`, which the compiled closed loop calls too."""
+    return np.round(q / quantum) * quantum
+
+
 def quantize(q: Any, counts_per_rev: int) -> np.ndarray:
     """Round positions to whole encoder counts.
 
@@ -102,7 +110,7 @@ def quantize(q: Any, counts_per_rev: int) -> np.ndarray:
         raise FtcParameterError("counts_per_rev",
                                 f"expected an integer >= 0, got {counts_per_rev!r}")
     quantum = 2.0 * math.pi / counts_per_rev
-    return np.round(qv / quantum) * quantum
+    return round_to_quantum(qv.reshape(-1), quantum).reshape(qv.shape)
 
 
 def sample_instants(config: SensorConfig, t_nominal: Any,

@@ -40,7 +40,8 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from ftc_control.core.dynamics.rigid_body import Tree, tree_rk4
+from ftc_control.core.dynamics.rigid_body import (Tree, ordered_forward, ordered_inverse,
+                                                 tree_rk4)
 from ftc_control.errors import FtcParameterError
 
 #: Name of the link a payload becomes in the edited URDF.
@@ -636,6 +637,19 @@ class UrdfModel:
         qo, vo = tree_rk4(self.tree, self._in(q), self._in(v), self._in(tau), float(t0),
                           float(dt), int(nsub), self._in(dist_amp), float(dist_omega))
         return self._out(qo).copy(), self._out(vo).copy()
+
+    def compiled_inverse(self, q: np.ndarray, v: np.ndarray, a: np.ndarray) -> np.ndarray:
+        """:meth:`inverse` by the compiled kernel of
+        :mod:`ftc_control.core.dynamics.rigid_body` (equal to Pinocchio's RNEA to rounding):
+        what the controller calls, in the nodes and in the compiled closed loop alike."""
+        return ordered_inverse(self.tree, self.order, np.asarray(q, dtype=float),
+                               np.asarray(v, dtype=float), np.asarray(a, dtype=float))
+
+    def compiled_forward(self, q: np.ndarray, v: np.ndarray, tau: np.ndarray) -> np.ndarray:
+        """:meth:`forward` by the compiled kernel (equal to Pinocchio's ABA to rounding; NaN
+        where M(q) is not positive definite): what the observer's input calls."""
+        return ordered_forward(self.tree, self.order, np.asarray(q, dtype=float),
+                               np.asarray(v, dtype=float), np.asarray(tau, dtype=float))
 
 
 def build_urdf_model(text: str, source: str, joints: Sequence[str], changes: ModelChanges, *,

@@ -36,6 +36,7 @@ from numba import njit
 
 from ftc_control.core.implicit import solve_radius
 from ftc_control.core.dynamics.model import RobotModel, TwoLinkArm, two_link_forward
+from ftc_control.core.dynamics.urdf import UrdfModel
 from ftc_control.core.spec import diagonal_gain
 from ftc_control.errors import FtcInputError, FtcParameterError
 
@@ -369,6 +370,9 @@ def commanded_acceleration(model: RobotModel, q: np.ndarray, v: np.ndarray,
     -------
     ndarray, shape (n,) (rad/s²).
     """
+    # the compiled kernels of the model (the ones the compiled closed loop calls)
     if isinstance(model, TwoLinkArm):
         return two_link_forward(model.theta, q, v, tau)
+    if isinstance(model, UrdfModel):
+        return model.compiled_forward(q, v, tau)
     return model.forward(q, v, tau)

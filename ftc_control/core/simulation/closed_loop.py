@@ -29,6 +29,7 @@ from ftc_control.core.dynamics.model import RobotModel
 from ftc_control.core.observers.model_based import VelocityObserver, commanded_acceleration
 from ftc_control.core.control.reference import SineReference
 from ftc_control.core.control.trajectory import FollowerState, TrajectoryCommand, follow
+from ftc_control.core.simulation.compiled import run_compiled, unsupported
 from ftc_control.core.simulation.scenario import ScenarioFile, build_node_objects
 from ftc_control.core.dynamics.sensor import SensorConfig, quantize
 from ftc_control.errors import FtcParameterError
@@ -274,6 +275,9 @@ def sample_count(scenario: ScenarioFile, duration: float) -> int:
     return int(round(duration * scenario.params["plant_simulator"]["rate_hz"])) + 1
 
 
+#: The loops :func:`simulate` can run (its ``engine``).
+ENGINES = ("auto", "compiled", "python")
+
 #: A trajectory command and when it arrives (ns): it is taken in at the first sample stamped
 #: later (-1: before the first sample).
 TrajectoryEvent = tuple[int, TrajectoryCommand]
@@ -283,8 +287,8 @@ def simulate(scenario: ScenarioFile, duration: float, *,
              progress: Callable[[float], None] | None = None,
              measure: Measure | None = None,
              trajectories: Sequence[TrajectoryEvent] = (),
-             on_outcome: Callable[[int, TrajectoryCommand, str | None], None] | None = None
-             ) -> SimResult:
+             on_outcome: Callable[[int, TrajectoryCommand, str | None], None] | None = None,
+             engine: str = "auto") -> SimResult:
     """Run a scenario for ``duration`` seconds of simulated time.
 
     Parameters
@@ -306,6 +310,14 @@ def simulate(scenario: ScenarioFile, duration: float, *,
     on_outcome : callable, optional
         ``on_outcome(stamp_ns, command, refusal)`` for every command taken in (``refusal``
         None when accepted), e.g. to print what the node would log.
+    engine : {"auto", "compiled", "python"}
+        Which loop runs it. ``auto`` (the default): the compiled loop
+        (:func:`ftc_control.core.simulation.compiled.run_compiled`, one numba kernel for the
+        whole run) whenever it takes the simulation, else the Python loop; the cases it does
+        not take are those :func:`~ftc_control.core.simulation.compiled.unsupported` names
+        (trajectory following, a ``measure`` callback, a model without compiled kernels).
+        ``compiled`` refuses those; ``python`` always runs the Python loop, the reference of
+        the tests (both give the same numbers: tested to 1e-12 on every shipped scenario).
 
     Returns
     -------
@@ -313,6 +325,8 @@ def simulate(scenario: ScenarioFile, duration: float, *,
     """
     if not (np.isfinite(duration) and duration > 0):
         raise FtcParameterError("duration", f"expected a positive number of seconds, got {duration!r}")
+    if engine not in ENGINES:
+        raise FtcParameterError("engine", f"expected one of {', '.join(ENGINES)}, got {engine!r}")
     pp = scenario.params["plant_simulator"]
     po = scenario.params["velocity_observer"]
     pc = scenario.params["ftc_controller"]
@@ -346,8 +360,17 @@ def simulate(scenario: ScenarioFile, duration: float, *,
     if plant.period_ns != period_ns(pc["rate_hz"]):
         raise FtcParameterError("rate_hz", "plant and controller disagree on rate_hz")
 
-    n = plant.q0.shape[0]
     steps = sample_count(scenario, duration)
+    if engine != "python":
+        why = unsupported(plant, observer, nominal_obs, controller, reference, follows, measure)
+        if why is None:
+            run = run_compiled(plant, observer, nominal_obs, controller, reference,
+                               measured_velocity, int(pp["command_delay"]), steps, progress)
+            return SimResult(joints=list(pp["joints"]), scenario=str(pc["scenario"]),
+                             waypoints=np.zeros((0, plant.q0.shape[0])), **run._asdict())
+        if engine == "compiled":
+            raise FtcParameterError("engine", f"the compiled loop does not take {why}")
+    n = plant.q0.shape[0]
     rec = {key: np.empty((steps, n)) for key in
            ("q", "v", "q_meas", "p1", "p2", "qd", "vd", "ad", "tau", "u")}
     # one local name per record: the loop's bookkeeping is a good part of a step's cost
