@@ -11,6 +11,8 @@ export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
 
 # uv installs the pinned wheels in parallel and compiles no bytecode ahead (17 s here against
 # 50 s for pip on an empty cache); pip takes over if uv cannot (a network it does not reach).
+# Then numba's kernels are compiled into its cache (ftc_control/cli/warm.py), once per
+# install, so that no node compiles them on its first start (issue 25).
 UV_VERSION := 0.13.15
 
 $(STAMP): requirements.txt setup.py package.xml
@@ -23,6 +25,7 @@ $(STAMP): requirements.txt setup.py package.xml
 	       $(BIN)/python -m pip install --quiet --upgrade 'pip==26.3' \
 	       && $(BIN)/python -m pip install --quiet -r requirements.txt \
 	       && $(BIN)/python -m pip install --quiet --no-deps --no-build-isolation -e .; }
+	$(BIN)/python -m ftc_control.cli.warm
 	@touch $@
 
 setup: $(STAMP)

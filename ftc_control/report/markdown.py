@@ -172,6 +172,200 @@ def _waypoint_section(runs: Sequence[RunData], metrics: Mapping[str, Any]) -> li
     return md
 
 
+def _sensitivity(runs: Sequence[RunData], params: Mapping[str, ScenarioFile] | None,
+                 studies: Mapping[tuple[Hashable, ...], RunData] | None
+                 ) -> dict[str, dict[str, Any]]:
+    """The offline studies' metrics per scenario (other rate, same rate, no payload,
+    boundary layers): ``metrics.json``'s ``sensitivity_offline``."""
+    sens: dict[str, dict[str, Any]] = {}
+    if params and studies is not None:
+        for run in runs:
+            sc = params.get(run.scenario)
+            if sc is None:
+                continue
+            key = ("sensitivity", run.scenario)
+            s: dict[str, Any] = {"rate_hz": float(sc.params["ftc_controller"]["rate_hz"]),
+                                 "other_rate_hz": other_rate(sc)[0]}
+            s["other_rate"] = studies[key + ("other_rate",)].metrics()
+            s["same_rate"] = studies[key + ("same_rate",)].metrics()
+            payload = sc.params["plant_simulator"].get("model.payload.link")
+            if payload:   # what the unknown payload costs: the same run without it
+                s["no_payload"] = studies[key + ("no_payload",)].metrics()
+                s["payload"] = {"link": payload,
+                                "mass_kg": sc.params["plant_simulator"]["model.payload.mass"]}
+            if sc.params["ftc_controller"]["law"] == "oftc":
+                s["sat"] = {d: studies[key + ("sat", d)].metrics() for d in BOUNDARY_LAYERS}
+            sens[run.scenario] = s
+    return sens
+
+
+def _header(runs: Sequence[RunData], metrics: Mapping[str, Any], mode: str) -> list[str]:
+    """The title, the scenarios, the metrics' windows and the metrics table."""
+    md: list[str] = [f"# ftc_control report ({mode})", ""]
+    md.append("Scenarios: " + ", ".join(f"**{r.scenario}** ({title_of(r.scenario)}, "
+                                        f"{_fmt(metrics[r.scenario]['duration_s'], 's')}, "
+                                        f"{_fmt(metrics[r.scenario].get('rate_hz'), 'Hz')})"
+                                        for r in runs))
+    md += ["", "Windows: RMS/max tracking error, RMS velocity-estimation error and torque total "
+           "variation use t ≥ 1 s after the start (after the transient); settling time (|e| ≤ "
+           f"{runs[0].metrics()['settling_tolerance_rad']:g} rad from then on, held at least "
+           f"{runs[0].metrics()['settling_min_hold_s']:g} s before the end) and peak torque use "
+           "the whole run. Figures: `<scenario>_velocity.png` (paper's Fig. 2/5), "
+           "`<scenario>_tracking_error.png` (Fig. 3/6), `<scenario>_torque.png` (Fig. 4/7).", ""]
+    md += ["## Metrics", "",
+           "| scenario | joint | RMS e (rad) | max e (rad) | settling (s) | RMS p̂2 err (rad/s) "
+           "| peak τ (N·m) | τ total variation (N·m) |", "|---|---|---|---|---|---|---|---|"]
+    for r in runs:
+        for j in r.joints:
+            x = metrics[r.scenario]["joints"][j]
+            md.append(f"| {r.scenario} | {j} | {_fmt(x['rms_tracking_error_rad'])} | "
+                      f"{_fmt(x['max_tracking_error_rad'])} | {_fmt(x['settling_time_s'])} | "
+                      f"{_fmt(x['rms_velocity_error_rad_s'])} | {_fmt(x['peak_torque_nm'])} | "
+                      f"{_fmt(x['torque_total_variation_nm'])} |")
+    md.append("")
+
+    return md
+
+
+def _observer_claims(runs: Sequence[RunData], metrics: Mapping[str, Any]) -> list[str]:
+    """Claim 1: the observer estimates the velocities fast and accurately."""
+    md: list[str] = []
+    md += ["## The paper's claims, checked", "",
+           "### 1. \"The observer helps to estimate joint velocities fast and accurately\" "
+           "(Figures 2 and 5)", ""]
+    users = [r for r in runs if r.scenario not in ("ftc_state", "fidc")]
+    for r in users:
+        md += _observer_claim(r, metrics[r.scenario])
+    passive = [r.scenario for r in runs if r.scenario in ("ftc_state", "fidc")]
+    if passive:
+        md += [f"In {', '.join(passive)} the controller uses the measured velocity; the "
+               "observer runs beside it and its error is listed in the metrics table only.", ""]
+
+    return md
+
+
+def _robustness_claim(runs: Sequence[RunData], metrics: Mapping[str, Any],
+                      sens: Mapping[str, Any]) -> list[str]:
+    """Claim 2: OFTC is more robust than FIDC (at the run's rate and the other one)."""
+    md: list[str] = []
+    md += ["### 2. \"OFTC is more robust to dynamic uncertainties and external disturbances than "
+           "FIDC\" (even though FIDC measures velocity)", ""]
+    names = {r.scenario for r in runs}
+    if "fidc" in names and names & {"oftc1", "oftc2"}:
+        for j in runs[0].joints:
+            f = metrics["fidc"]["joints"][j]["rms_tracking_error_rad"]
+            for o in ("oftc1", "oftc2"):
+                if o not in metrics:
+                    continue
+                x = metrics[o]["joints"][j]["rms_tracking_error_rad"]
+                verdict = "holds" if x < f else "does not hold"
+                line = (f"- {j}: RMS error {o} {_fmt(x, 'rad')} vs FIDC {_fmt(f, 'rad')} "
+                        f"(ratio {_fmt(x / f if f else float('nan'))}): **{verdict}**")
+                so, sf = sens.get(o, {}).get("other_rate"), sens.get("fidc", {}).get("other_rate")
+                if so and sf:
+                    xo = so["joints"][j]["rms_tracking_error_rad"]
+                    fo = sf["joints"][j]["rms_tracking_error_rad"]
+                    again = "holds" if xo < fo else "does not hold"
+                    line += (f"; at {sens[o]['other_rate_hz']:g} Hz (offline): {_fmt(xo, 'rad')} "
+                             f"vs {_fmt(fo, 'rad')}, **{again}**")
+                md.append(line + ".")
+        peak = max(metrics["fidc"]["joints"][j]["peak_torque_nm"] for j in runs[0].joints)
+        if metrics["fidc"]["joints"][runs[0].joints[0]]["settling_time_s"] is None:
+            md.append(f"- FIDC never settles here and its torque reaches {_fmt(peak, 'N·m')} "
+                      "(the max_effort clip): with Kd = 500 and the estimated inertia (M0_22 is "
+                      "6 times M_22) the sampled loop is unstable at this rate. The paper does "
+                      "not state the step of its simulation; compare the row at the other rate.")
+        md.append("")
+    else:
+        md += ["Not checked in this run: it needs FIDC and an OFTC scenario "
+               "(`ftc demo --scenario all`).", ""]
+
+    return md
+
+
+def _chattering_claim(runs: Sequence[RunData], sens: Mapping[str, Any],
+                      sensitivity_duration: float) -> list[str]:
+    """Claim 3: weak chattering, which the boundary layer (48) removes."""
+    md: list[str] = []
+    md += ["### 3. \"A few weak chattering phenomena\"; a boundary layer δ (48) eliminates them",
+           ""]
+    any_sat = False
+    for r in runs:
+        s = sens.get(r.scenario, {})
+        if "sat" not in s:
+            continue
+        any_sat = True
+        base = s["same_rate"]["joints"]
+        md.append(f"**{r.scenario}**, offline, {_fmt(sensitivity_duration, 's')} "
+                  f"(torque total variation for t ≥ 1 s, and RMS tracking error):")
+        md.append("")
+        md.append("| joint | sgn: TV (N·m) | sgn: RMS e | sat δ=0.05: TV | sat δ=0.05: RMS e "
+                  "| sat δ=0.5: TV | sat δ=0.5: RMS e |")
+        md.append("|---|---|---|---|---|---|---|")
+        for j in r.joints:
+            a = base[j]
+            b = s["sat"][0.05]["joints"][j]
+            c = s["sat"][0.5]["joints"][j]
+            md.append(f"| {j} | {_fmt(a['torque_total_variation_nm'])} | "
+                      f"{_fmt(a['rms_tracking_error_rad'])} | {_fmt(b['torque_total_variation_nm'])}"
+                      f" | {_fmt(b['rms_tracking_error_rad'])} | "
+                      f"{_fmt(c['torque_total_variation_nm'])} | {_fmt(c['rms_tracking_error_rad'])} |")
+        md.append("")
+    if not any_sat:
+        md += ["Not checked in this run: it needs an OFTC scenario and its params file.", ""]
+
+    return md
+
+
+def _rate_section(sens: Mapping[str, Any]) -> list[str]:
+    """Section 4: the tracking and the estimate at two control rates."""
+    md: list[str] = []
+    md += ["### 4. How the result depends on the control rate", ""]
+    if sens:
+        md.append("Offline simulations of the same scenario at two control rates (plant "
+                  "integrated at the same fine step):")
+        md.append("")
+        md.append("| scenario | joint | RMS e at rate A | RMS e at rate B | RMS p̂2 err A | "
+                  "RMS p̂2 err B |")
+        md.append("|---|---|---|---|---|---|")
+        for name, s in sens.items():
+            for j in s["same_rate"]["joints"]:
+                a = s["same_rate"]["joints"][j]
+                b = s["other_rate"]["joints"][j]
+                md.append(f"| {name} (A = {s['rate_hz']:g} Hz, B = {s['other_rate_hz']:g} Hz) | "
+                          f"{j} | {_fmt(a['rms_tracking_error_rad'])} | "
+                          f"{_fmt(b['rms_tracking_error_rad'])} | "
+                          f"{_fmt(a['rms_velocity_error_rad_s'])} | "
+                          f"{_fmt(b['rms_velocity_error_rad_s'])} |")
+        md.append("")
+    else:
+        md += ["Not checked: needs the scenario's params file.", ""]
+    return md
+
+
+def _latency_section(latency: Mapping[str, Mapping[str, float]] | None) -> list[str]:
+    """Section 6: the realtime loop's latency (nothing without a measurement)."""
+    md: list[str] = []
+    if latency:
+        md += ["### 6. Realtime loop latency", "",
+               "| scenario | p50 (ms) | p99 (ms) | late periods |", "|---|---|---|---|"]
+        for name, lat in latency.items():
+            md.append(f"| {name} | {_fmt(lat.get('p50_ms'))} | {_fmt(lat.get('p99_ms'))} | "
+                      f"{_fmt(100 * lat.get('late_share', float('nan')))} % |")
+        md += ["", "Latency from the plant's state stamp to the answering torque arriving at the "
+               "plant. A late period runs on the torque of an older sample: the tracking errors "
+               "above include that delay (compare a lockstep run of the same scenario, which has "
+               "none)."]
+        slow = [n for n, lat in latency.items() if lat.get("late_share", 0.0) > LATE_SHARE_LIMIT]
+        if slow:
+            md += ["", f"**The loop did not keep its rate** ({', '.join(slow)}: more than "
+                       f"{100 * LATE_SHARE_LIMIT:g} % of the periods late): the machine was too "
+                       "slow or too busy for it, and these runs are not what the scenario gives "
+                       "at its rate."]
+        md.append("")
+    return md
+
+
 def write_report(runs: Sequence[RunData], outdir: Path, *,
                  params: Mapping[str, ScenarioFile] | None = None, mode: str = "offline",
                  latency: Mapping[str, Mapping[str, float]] | None = None,
@@ -210,27 +404,9 @@ def write_report(runs: Sequence[RunData], outdir: Path, *,
         studies = studies()
     files: list[Path] = drawing.paths()
 
-    sens: dict[str, dict[str, Any]] = {}
     if params and studies is None:
         studies = start_studies(plan_studies(params, sensitivity_duration)).results()
-    if params and studies is not None:
-        for run in runs:
-            sc = params.get(run.scenario)
-            if sc is None:
-                continue
-            key = ("sensitivity", run.scenario)
-            s: dict[str, Any] = {"rate_hz": float(sc.params["ftc_controller"]["rate_hz"]),
-                                 "other_rate_hz": other_rate(sc)[0]}
-            s["other_rate"] = studies[key + ("other_rate",)].metrics()
-            s["same_rate"] = studies[key + ("same_rate",)].metrics()
-            payload = sc.params["plant_simulator"].get("model.payload.link")
-            if payload:   # what the unknown payload costs: the same run without it
-                s["no_payload"] = studies[key + ("no_payload",)].metrics()
-                s["payload"] = {"link": payload,
-                                "mass_kg": sc.params["plant_simulator"]["model.payload.mass"]}
-            if sc.params["ftc_controller"]["law"] == "oftc":
-                s["sat"] = {d: studies[key + ("sat", d)].metrics() for d in BOUNDARY_LAYERS}
-            sens[run.scenario] = s
+    sens = _sensitivity(runs, params, studies)
     doc = {"scenarios": metrics, "mode": mode}
     if sens:
         doc["sensitivity_offline"] = sens
@@ -240,120 +416,12 @@ def write_report(runs: Sequence[RunData], outdir: Path, *,
     mpath.write_text(json.dumps(doc, indent=2))
     files.append(mpath)
 
-    md: list[str] = [f"# ftc_control report ({mode})", ""]
-    md.append("Scenarios: " + ", ".join(f"**{r.scenario}** ({title_of(r.scenario)}, "
-                                        f"{_fmt(metrics[r.scenario]['duration_s'], 's')}, "
-                                        f"{_fmt(metrics[r.scenario].get('rate_hz'), 'Hz')})"
-                                        for r in runs))
-    md += ["", "Windows: RMS/max tracking error, RMS velocity-estimation error and torque total "
-           "variation use t ≥ 1 s after the start (after the transient); settling time (|e| ≤ "
-           f"{runs[0].metrics()['settling_tolerance_rad']:g} rad from then on, held at least "
-           f"{runs[0].metrics()['settling_min_hold_s']:g} s before the end) and peak torque use "
-           "the whole run. Figures: `<scenario>_velocity.png` (paper's Fig. 2/5), "
-           "`<scenario>_tracking_error.png` (Fig. 3/6), `<scenario>_torque.png` (Fig. 4/7).", ""]
-    md += ["## Metrics", "",
-           "| scenario | joint | RMS e (rad) | max e (rad) | settling (s) | RMS p̂2 err (rad/s) "
-           "| peak τ (N·m) | τ total variation (N·m) |", "|---|---|---|---|---|---|---|---|"]
-    for r in runs:
-        for j in r.joints:
-            x = metrics[r.scenario]["joints"][j]
-            md.append(f"| {r.scenario} | {j} | {_fmt(x['rms_tracking_error_rad'])} | "
-                      f"{_fmt(x['max_tracking_error_rad'])} | {_fmt(x['settling_time_s'])} | "
-                      f"{_fmt(x['rms_velocity_error_rad_s'])} | {_fmt(x['peak_torque_nm'])} | "
-                      f"{_fmt(x['torque_total_variation_nm'])} |")
-    md.append("")
-
+    md = _header(runs, metrics, mode)
     md += _waypoint_section(runs, metrics)
-    md += ["## The paper's claims, checked", "",
-           "### 1. \"The observer helps to estimate joint velocities fast and accurately\" "
-           "(Figures 2 and 5)", ""]
-    users = [r for r in runs if r.scenario not in ("ftc_state", "fidc")]
-    for r in users:
-        md += _observer_claim(r, metrics[r.scenario])
-    passive = [r.scenario for r in runs if r.scenario in ("ftc_state", "fidc")]
-    if passive:
-        md += [f"In {', '.join(passive)} the controller uses the measured velocity; the "
-               "observer runs beside it and its error is listed in the metrics table only.", ""]
-
-    md += ["### 2. \"OFTC is more robust to dynamic uncertainties and external disturbances than "
-           "FIDC\" (even though FIDC measures velocity)", ""]
-    names = {r.scenario for r in runs}
-    if "fidc" in names and names & {"oftc1", "oftc2"}:
-        for j in runs[0].joints:
-            f = metrics["fidc"]["joints"][j]["rms_tracking_error_rad"]
-            for o in ("oftc1", "oftc2"):
-                if o not in metrics:
-                    continue
-                x = metrics[o]["joints"][j]["rms_tracking_error_rad"]
-                verdict = "holds" if x < f else "does not hold"
-                line = (f"- {j}: RMS error {o} {_fmt(x, 'rad')} vs FIDC {_fmt(f, 'rad')} "
-                        f"(ratio {_fmt(x / f if f else float('nan'))}): **{verdict}**")
-                so, sf = sens.get(o, {}).get("other_rate"), sens.get("fidc", {}).get("other_rate")
-                if so and sf:
-                    xo = so["joints"][j]["rms_tracking_error_rad"]
-                    fo = sf["joints"][j]["rms_tracking_error_rad"]
-                    again = "holds" if xo < fo else "does not hold"
-                    line += (f"; at {sens[o]['other_rate_hz']:g} Hz (offline): {_fmt(xo, 'rad')} "
-                             f"vs {_fmt(fo, 'rad')}, **{again}**")
-                md.append(line + ".")
-        peak = max(metrics["fidc"]["joints"][j]["peak_torque_nm"] for j in runs[0].joints)
-        if metrics["fidc"]["joints"][runs[0].joints[0]]["settling_time_s"] is None:
-            md.append(f"- FIDC never settles here and its torque reaches {_fmt(peak, 'N·m')} "
-                      "(the max_effort clip): with Kd = 500 and the estimated inertia (M0_22 is "
-                      "6 times M_22) the sampled loop is unstable at this rate. The paper does "
-                      "not state the step of its simulation; compare the row at the other rate.")
-        md.append("")
-    else:
-        md += ["Not checked in this run: it needs FIDC and an OFTC scenario "
-               "(`ftc demo --scenario all`).", ""]
-
-    md += ["### 3. \"A few weak chattering phenomena\"; a boundary layer δ (48) eliminates them",
-           ""]
-    any_sat = False
-    for r in runs:
-        s = sens.get(r.scenario, {})
-        if "sat" not in s:
-            continue
-        any_sat = True
-        base = s["same_rate"]["joints"]
-        md.append(f"**{r.scenario}**, offline, {_fmt(sensitivity_duration, 's')} "
-                  f"(torque total variation for t ≥ 1 s, and RMS tracking error):")
-        md.append("")
-        md.append("| joint | sgn: TV (N·m) | sgn: RMS e | sat δ=0.05: TV | sat δ=0.05: RMS e "
-                  "| sat δ=0.5: TV | sat δ=0.5: RMS e |")
-        md.append("|---|---|---|---|---|---|---|")
-        for j in r.joints:
-            a = base[j]
-            b = s["sat"][0.05]["joints"][j]
-            c = s["sat"][0.5]["joints"][j]
-            md.append(f"| {j} | {_fmt(a['torque_total_variation_nm'])} | "
-                      f"{_fmt(a['rms_tracking_error_rad'])} | {_fmt(b['torque_total_variation_nm'])}"
-                      f" | {_fmt(b['rms_tracking_error_rad'])} | "
-                      f"{_fmt(c['torque_total_variation_nm'])} | {_fmt(c['rms_tracking_error_rad'])} |")
-        md.append("")
-    if not any_sat:
-        md += ["Not checked in this run: it needs an OFTC scenario and its params file.", ""]
-
-    md += ["### 4. How the result depends on the control rate", ""]
-    if sens:
-        md.append("Offline simulations of the same scenario at two control rates (plant "
-                  "integrated at the same fine step):")
-        md.append("")
-        md.append("| scenario | joint | RMS e at rate A | RMS e at rate B | RMS p̂2 err A | "
-                  "RMS p̂2 err B |")
-        md.append("|---|---|---|---|---|---|")
-        for name, s in sens.items():
-            for j in s["same_rate"]["joints"]:
-                a = s["same_rate"]["joints"][j]
-                b = s["other_rate"]["joints"][j]
-                md.append(f"| {name} (A = {s['rate_hz']:g} Hz, B = {s['other_rate_hz']:g} Hz) | "
-                          f"{j} | {_fmt(a['rms_tracking_error_rad'])} | "
-                          f"{_fmt(b['rms_tracking_error_rad'])} | "
-                          f"{_fmt(a['rms_velocity_error_rad_s'])} | "
-                          f"{_fmt(b['rms_velocity_error_rad_s'])} |")
-        md.append("")
-    else:
-        md += ["Not checked: needs the scenario's params file.", ""]
+    md += _observer_claims(runs, metrics)
+    md += _robustness_claim(runs, metrics, sens)
+    md += _chattering_claim(runs, sens, sensitivity_duration)
+    md += _rate_section(sens)
     md += ["### 5. Explicit versus implicit discretization, at the control rate and with one "
            "period of delay", ""]
     if params:
@@ -367,23 +435,7 @@ def write_report(runs: Sequence[RunData], outdir: Path, *,
     else:
         md += ["Not checked: needs the scenario's params file.", ""]
     md += _payload_section(sens, sensitivity_duration)
-    if latency:
-        md += ["### 6. Realtime loop latency", "",
-               "| scenario | p50 (ms) | p99 (ms) | late periods |", "|---|---|---|---|"]
-        for name, lat in latency.items():
-            md.append(f"| {name} | {_fmt(lat.get('p50_ms'))} | {_fmt(lat.get('p99_ms'))} | "
-                      f"{_fmt(100 * lat.get('late_share', float('nan')))} % |")
-        md += ["", "Latency from the plant's state stamp to the answering torque arriving at the "
-               "plant. A late period runs on the torque of an older sample: the tracking errors "
-               "above include that delay (compare a lockstep run of the same scenario, which has "
-               "none)."]
-        slow = [n for n, lat in latency.items() if lat.get("late_share", 0.0) > LATE_SHARE_LIMIT]
-        if slow:
-            md += ["", f"**The loop did not keep its rate** ({', '.join(slow)}: more than "
-                       f"{100 * LATE_SHARE_LIMIT:g} % of the periods late): the machine was too "
-                       "slow or too busy for it, and these runs are not what the scenario gives "
-                       "at its rate."]
-        md.append("")
+    md += _latency_section(latency)
     md += ["## Files", ""] + [f"- `{f.name}`" for f in files if f.suffix == ".png"] + \
           ["- `metrics.json`", "- `bag/` (open in Foxglove or PlotJuggler; `ftc bag info`)", ""]
     rpath = outdir / "report.md"

@@ -692,6 +692,57 @@ def _prefix(current: Trajectory, now: int, splice: int
     return b.astype(np.int64), c[:j]
 
 
+def _check_points(command: TrajectoryCommand, pts: _Points, idx: np.ndarray, start: int,
+                  now: int, config: TrajectoryConfig) -> None:
+    """Refuse a command whose first point is in the past, or (``check_limits``) a point
+    outside the joint limits."""
+    if pts.t_ns.size and start + int(pts.t_ns[0]) < now:
+        raise FtcTrajectoryError(
+            "header.stamp", f"the trajectory starts at {start * 1e-9:.9g} s, "
+                            f"{(now - start) * 1e-9:.6g} s before now ({now * 1e-9:.9g} s), "
+                            f"beyond its first point (time_from_start "
+                            f"{pts.t_ns[0] * 1e-9:.9g} s): its first point is in the past")
+    if config.check_limits and pts.p.size:
+        lo, hi = config.lower[idx], config.upper[idx]
+        bad = np.argwhere((pts.p < lo - 1e-12) | (pts.p > hi + 1e-12))
+        if bad.size:
+            i, j = (int(x) for x in bad[0])
+            raise FtcTrajectoryError(
+                f"points[{i}].positions[{j}]",
+                f"joint {command.joint_names[j]}: {_fmt(pts.p[i, j])} rad is outside the "
+                f"joint limits [{_fmt(lo[j])}, {_fmt(hi[j])}] rad")
+
+
+def _knots(pts: _Points, idx: np.ndarray, t_abs: np.ndarray, splice: int, direct: bool,
+           p_s: np.ndarray, v_s: np.ndarray, a_s: np.ndarray
+           ) -> tuple[np.ndarray, tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray,
+                                    np.ndarray] | None]:
+    """The points kept (a point due at the splice instant is dropped unless ``direct``) and
+    the knots of the commanded part: the splice state (unless ``direct``), then those points,
+    as (t, p, v, a, has_v, has_a); None without points."""
+    keep = np.arange(t_abs.size)
+    if t_abs.size and t_abs[0] == splice and not direct:
+        keep = keep[1:]
+    if not keep.size:
+        return keep, None
+    if direct:
+        kt = t_abs[keep]
+        kp, kv, ka = pts.p[keep], pts.v[keep], pts.a[keep]
+        hv, ha = pts.has_v[keep].copy(), pts.has_a[keep].copy()
+        if not hv[0]:          # begins at rest at its first point
+            hv[0] = ha[0] = True
+    else:
+        kt = np.concatenate([[splice], t_abs[keep]])
+        kp = np.vstack([p_s[idx], pts.p[keep]])
+        kv = np.vstack([v_s[idx], pts.v[keep]])
+        ka = np.vstack([a_s[idx], pts.a[keep]])
+        hv = np.concatenate([[True], pts.has_v[keep]])
+        ha = np.concatenate([[True], pts.has_a[keep]])
+    if not hv[-1]:             # a positions-only last point is reached at rest
+        hv[-1] = ha[-1] = True
+    return keep, (kt, kp, kv, ka, hv, ha)
+
+
 def accept(current: Trajectory, command: TrajectoryCommand, now_ns: int,
            config: TrajectoryConfig, *, started: bool = True,
            keep_from_ns: int | None = None) -> Trajectory:
@@ -733,21 +784,7 @@ def accept(current: Trajectory, command: TrajectoryCommand, now_ns: int,
     splice = max(start, now)
     n = config.n_joints
     notes: list[str] = []
-    if pts.t_ns.size and start + int(pts.t_ns[0]) < now:
-        raise FtcTrajectoryError(
-            "header.stamp", f"the trajectory starts at {start * 1e-9:.9g} s, "
-                            f"{(now - start) * 1e-9:.6g} s before now ({now * 1e-9:.9g} s), "
-                            f"beyond its first point (time_from_start "
-                            f"{pts.t_ns[0] * 1e-9:.9g} s): its first point is in the past")
-    if config.check_limits and pts.p.size:
-        lo, hi = config.lower[idx], config.upper[idx]
-        bad = np.argwhere((pts.p < lo - 1e-12) | (pts.p > hi + 1e-12))
-        if bad.size:
-            i, j = (int(x) for x in bad[0])
-            raise FtcTrajectoryError(
-                f"points[{i}].positions[{j}]",
-                f"joint {command.joint_names[j]}: {_fmt(pts.p[i, j])} rad is outside the "
-                f"joint limits [{_fmt(lo[j])}, {_fmt(hi[j])}] rad")
+    _check_points(command, pts, idx, start, now, config)
     p_s, v_s, a_s = _state_at(current, splice)
     # the command's own knots: the splice state, then its points
     t_abs = start + pts.t_ns
@@ -762,29 +799,9 @@ def accept(current: Trajectory, command: TrajectoryCommand, now_ns: int,
                 raise FtcTrajectoryError("points[0].time_from_start",
                                          "the only point is due now: nothing to follow after "
                                          "it (give it a time_from_start after the start)")
-    keep = np.arange(t_abs.size)
-    if t_abs.size and t_abs[0] == splice and not direct:
-        keep = keep[1:]
+    keep, knots = _knots(pts, idx, t_abs, splice, direct, p_s, v_s, a_s)
     k = idx.size
     missing = np.setdiff1d(np.arange(n), idx)
-    knots = None
-    if keep.size:
-        if direct:
-            kt = t_abs[keep]
-            kp, kv, ka = pts.p[keep], pts.v[keep], pts.a[keep]
-            hv, ha = pts.has_v[keep].copy(), pts.has_a[keep].copy()
-            if not hv[0]:          # begins at rest at its first point
-                hv[0] = ha[0] = True
-        else:
-            kt = np.concatenate([[splice], t_abs[keep]])
-            kp = np.vstack([p_s[idx], pts.p[keep]])
-            kv = np.vstack([v_s[idx], pts.v[keep]])
-            ka = np.vstack([a_s[idx], pts.a[keep]])
-            hv = np.concatenate([[True], pts.has_v[keep]])
-            ha = np.concatenate([[True], pts.has_a[keep]])
-        if not hv[-1]:             # a positions-only last point is reached at rest
-            hv[-1] = ha[-1] = True
-        knots = (kt, kp, kv, ka, hv, ha)
     # the joints the command leaves out (all of them for an empty command): stop and hold
     t_stop, c_stop, p_stop = _stop(p_s[missing], v_s[missing], a_s[missing],
                                    config.stop_deceleration[missing])

@@ -327,6 +327,45 @@ def simulate(scenario: ScenarioFile, duration: float, *,
         raise FtcParameterError("duration", f"expected a positive number of seconds, got {duration!r}")
     if engine not in ENGINES:
         raise FtcParameterError("engine", f"expected one of {', '.join(ENGINES)}, got {engine!r}")
+    parts = loop_parts(scenario)
+    if trajectories and not parts.follows:
+        raise FtcParameterError("reference_type", "trajectory commands need reference_type "
+                                                  "'trajectory', got 'sine'")
+    steps = sample_count(scenario, duration)
+    if engine != "python":
+        why = unsupported(parts.plant, parts.observer, parts.nominal_obs, parts.controller,
+                          parts.reference, parts.follows, measure)
+        if why is None:
+            run = run_compiled(parts.plant, parts.observer, parts.nominal_obs, parts.controller,
+                               parts.reference, parts.measured_velocity, parts.command_delay,
+                               steps, progress)
+            return SimResult(joints=parts.joints, scenario=parts.scenario,
+                             waypoints=np.zeros((0, parts.plant.q0.shape[0])), **run._asdict())
+        if engine == "compiled":
+            raise FtcParameterError("engine", f"the compiled loop does not take {why}")
+    return python_loop(parts, steps, progress=progress, measure=measure,
+                       trajectories=trajectories, on_outcome=on_outcome)
+
+
+class LoopParts(NamedTuple):
+    """The core objects of one closed loop, built from a scenario as the nodes build theirs."""
+
+    plant: Plant
+    observer: Any                  # VelocityObserver or KalmanObserver
+    nominal_obs: RobotModel | None  # the observer's model for U (None: kalman without it)
+    controller: Controller
+    reference: SineReference
+    trajectory: Any                # the controller's trajectory configuration
+    follows: bool                  # reference_type: trajectory
+    measured_velocity: bool
+    command_delay: int
+    joints: list[str]
+    scenario: str
+
+
+def loop_parts(scenario: ScenarioFile) -> LoopParts:
+    """The plant, observer, controller and reference of ``scenario`` (raises
+    FtcParameterError for what the offline loop cannot run)."""
     pp = scenario.params["plant_simulator"]
     po = scenario.params["velocity_observer"]
     pc = scenario.params["ftc_controller"]
@@ -345,10 +384,25 @@ def simulate(scenario: ScenarioFile, duration: float, *,
     controller = Controller(cobj["controller"], cobj["nominal"])
     reference: SineReference = cobj["reference"]
     follows = pc["reference_type"] == "trajectory"
-    if trajectories and not follows:
-        raise FtcParameterError("reference_type", "trajectory commands need reference_type "
-                                                  "'trajectory', got 'sine'")
-    traj_cfg = cobj["trajectory"]
+    if plant.period_ns != period_ns(pc["rate_hz"]):
+        raise FtcParameterError("rate_hz", "plant and controller disagree on rate_hz")
+    return LoopParts(plant, observer, nominal_obs, controller, reference, cobj["trajectory"],
+                     follows, pc["velocity_source"] == "measured", int(pp["command_delay"]),
+                     list(pp["joints"]), str(pc["scenario"]))
+
+
+def python_loop(parts: LoopParts, steps: int, *,
+                progress: Callable[[float], None] | None = None,
+                measure: Measure | None = None,
+                trajectories: Sequence[TrajectoryEvent] = (),
+                on_outcome: Callable[[int, TrajectoryCommand, str | None], None] | None = None
+                ) -> SimResult:
+    """The closed loop in Python, one sample at a time: the reference of the compiled loop's
+    tests, and what runs what the compiled loop does not take (:func:`simulate`'s
+    ``engine``). Arguments as for :func:`simulate`; ``steps`` samples."""
+    plant, observer, nominal_obs, controller, reference = parts[:5]
+    traj_cfg, follows, measured_velocity = parts.trajectory, parts.follows, \
+        parts.measured_velocity
     events = sorted(trajectories, key=lambda e: e[0])
     follower = FollowerState()
     taken = 0
@@ -356,20 +410,7 @@ def simulate(scenario: ScenarioFile, duration: float, *,
     wp_q: list[np.ndarray] = []
     commands: list[tuple[int, TrajectoryCommand]] = []
     outcomes: list[tuple[int, str | None]] = []
-    measured_velocity = pc["velocity_source"] == "measured"
-    if plant.period_ns != period_ns(pc["rate_hz"]):
-        raise FtcParameterError("rate_hz", "plant and controller disagree on rate_hz")
 
-    steps = sample_count(scenario, duration)
-    if engine != "python":
-        why = unsupported(plant, observer, nominal_obs, controller, reference, follows, measure)
-        if why is None:
-            run = run_compiled(plant, observer, nominal_obs, controller, reference,
-                               measured_velocity, int(pp["command_delay"]), steps, progress)
-            return SimResult(joints=list(pp["joints"]), scenario=str(pc["scenario"]),
-                             waypoints=np.zeros((0, plant.q0.shape[0])), **run._asdict())
-        if engine == "compiled":
-            raise FtcParameterError("engine", f"the compiled loop does not take {why}")
     n = plant.q0.shape[0]
     rec = {key: np.empty((steps, n)) for key in
            ("q", "v", "q_meas", "p1", "p2", "qd", "vd", "ad", "tau", "u")}
@@ -380,7 +421,7 @@ def simulate(scenario: ScenarioFile, duration: float, *,
     state = plant.init()
     obs = None
     ctl_state = None
-    pending: deque[np.ndarray] = deque([np.zeros(n)] * int(pp["command_delay"]))
+    pending: deque[np.ndarray] = deque([np.zeros(n)] * parts.command_delay)
     every = max(1, steps // 100)
     t_prev = None
     for k in range(steps):
@@ -430,7 +471,7 @@ def simulate(scenario: ScenarioFile, duration: float, *,
             state = plant.step(state, applied)
         if progress is not None and (k % every == 0 or k + 1 == steps):
             progress((k + 1) / steps)
-    return SimResult(stamp_ns=stamps, joints=list(pp["joints"]), scenario=str(pc["scenario"]),
+    return SimResult(stamp_ns=stamps, joints=parts.joints, scenario=parts.scenario,
                      tau_command=tau_cmd,
                      waypoint_ns=np.concatenate(wp_t) if wp_t else np.zeros(0, np.int64),
                      waypoints=np.concatenate(wp_q) if wp_q else np.zeros((0, n)),

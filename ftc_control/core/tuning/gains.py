@@ -420,6 +420,78 @@ def _remark6_l1(top: np.ndarray, fplus: np.ndarray, beta1: float,
     return (2.0 / (top - fplus)) ** (1.0 - beta1) * (top + fplus) * (1.0 + lam) / (1.0 - lam)
 
 
+def _observer_design(po: Mapping[str, Any], ref: SineReference, d: np.ndarray,
+                     k3: np.ndarray, law: str, bounds: Bounds, options: Options,
+                     conds: list[Condition], notes: list[str], derived: dict[str, Any]
+                     ) -> dict[str, Any]:
+    """The observer's part of :func:`tune`: gains from Remark 6 ((43)) or from L2 > f+ and
+    the accuracy condition ((27)), for the lumped bound ``d`` and the controller's ``k3``;
+    appends to ``conds``, ``notes`` and ``derived``, returns the observer's values."""
+    n = np.asarray(k3).shape[0]
+    hi = bounds.inertia_ratio[1]
+    obs: dict[str, Any] = {}
+    kind = po["observer_type"]
+    fplus = d
+    # with a delay of D periods the plant's acceleration answers the command of D periods
+    # before, which moves by at most 2 K3 per period inside the law's set and acts up to
+    # γ_max times more strongly than modelled: |F̃_delay| <= 2 D (1 + γ_max) K3
+    delay_part = 2.0 * bounds.delay * (1.0 + hi) * (k3 if law == "oftc" else np.zeros(n))
+    fplus_total = fplus + delay_part
+    derived.update(fplus=fplus, fplus_delay=delay_part)
+    beta1 = float(po["beta1"])
+    if kind == "sliding_mode":
+        l3 = options.observer_margin * fplus_total
+        l1 = 1.05 * _remark6_l1(l3, fplus_total, beta1)
+        conds.append(Condition("Remark 6: L3", "L3 > f+ (+ the model input's change over the "
+                                               "delay)", l3, fplus_total))
+        conds.append(Condition("Remark 6: L1", "L1 > (2/(L3 - f+))^(1-β1) (L3 + f+)(1+λ)/(1-λ) "
+                                               f"(44), λ = {REMARK6_LAMBDA:g}", l1,
+                               _remark6_l1(l3, fplus_total, beta1)))
+        obs = {"discretization": "implicit", "boundary_layer": 0.0, "l1": l1.tolist(),
+               "l3": l3.tolist()}
+    elif kind == "finite_time":
+        # (27): no set-valued term, and no gain condition for a model error in the paper
+        # ((44) is the super-twisting condition of (43)). Scale the file's gains along the
+        # observer's dilation (L_j ∝ s^(1-β_j)) until L2 > κ f+' and the residual velocity
+        # error L1 (f+'/L2)^(β1/β2) is below ε_v.
+        beta2 = float(po["beta2"])
+        l1_0 = np.asarray(po["l1"], float)
+        l2_0 = np.asarray(po["l2"], float)
+        vrms = np.sqrt(np.mean([s[1] ** 2 for s in _reference_samples(ref)], axis=0))
+        eps = np.maximum(options.velocity_accuracy * vrms, 1e-6)
+        need_top = options.observer_margin * fplus_total
+        p1, p2 = 1.0 - beta1, 1.0 - beta2
+
+        def gains(scale: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+            return l1_0 * scale ** p1, l2_0 * scale ** p2
+
+        def ok(scale: np.ndarray) -> np.ndarray:
+            l1s, l2s = gains(scale)
+            return (l2s >= need_top) & (l1s * (fplus_total / l2s) ** (beta1 / beta2)
+                                        <= 0.5 * eps)
+
+        scale = np.ones(n)
+        while not np.all(ok(scale)):
+            scale = np.where(ok(scale), scale, scale * 1.25)
+        l1, l2 = gains(scale)
+        conds.append(Condition("Remark 6: L2", "L2 > f+ (+ the model input's change over the "
+                                               "delay)", l2, fplus_total))
+        resid = l1 * (fplus_total / l2) ** (beta1 / beta2)
+        conds.append(Condition("(27) accuracy",
+                               "ε_v > L1 (f+/L2)^(β1/β2): the velocity error (27) keeps under a "
+                               f"persistent model error, ε_v = {options.velocity_accuracy:g} x RMS "
+                               "reference velocity (gains of the file scaled along the "
+                               "observer's dilation)", eps, resid))
+        notes.append("observer (27): (44) is the condition of the super-twisting observer (43) "
+                     "(Remark 7, Davila et al.); (27)'s gains come from L2 > f+ and the accuracy "
+                     "condition")
+        obs = {"discretization": "implicit", "l1": l1.tolist(), "l2": l2.tolist()}
+    else:
+        notes.append("observer_type model_free uses no model: it is left as it is "
+                     "(ftc tune-observer chooses its gains from a log)")
+    return obs
+
+
 def tune(sc: ScenarioFile, bounds: Bounds, options: Options = Options()) -> Design:
     """Controller and observer gains for the scenario's law and observer under ``bounds``.
 
@@ -523,66 +595,7 @@ def tune(sc: ScenarioFile, bounds: Bounds, options: Options = Options()) -> Desi
             ctl["k3"] = k3.tolist()
         derived.update(gamma_hat=gamma_hat, rho=(rho_min, rho_max), rho_star=rho_star,
                        beta=beta, k1=k1_val)
-    # --- observer
-    kind = po["observer_type"]
-    fplus = d
-    # with a delay of D periods the plant's acceleration answers the command of D periods
-    # before, which moves by at most 2 K3 per period inside the law's set and acts up to
-    # γ_max times more strongly than modelled: |F̃_delay| <= 2 D (1 + γ_max) K3
-    delay_part = 2.0 * bounds.delay * (1.0 + hi) * (k3 if law == "oftc" else np.zeros(n))
-    fplus_total = fplus + delay_part
-    derived.update(fplus=fplus, fplus_delay=delay_part)
-    beta1 = float(po["beta1"])
-    if kind == "sliding_mode":
-        l3 = options.observer_margin * fplus_total
-        l1 = 1.05 * _remark6_l1(l3, fplus_total, beta1)
-        conds.append(Condition("Remark 6: L3", "L3 > f+ (+ the model input's change over the "
-                                               "delay)", l3, fplus_total))
-        conds.append(Condition("Remark 6: L1", "L1 > (2/(L3 - f+))^(1-β1) (L3 + f+)(1+λ)/(1-λ) "
-                                               f"(44), λ = {REMARK6_LAMBDA:g}", l1,
-                               _remark6_l1(l3, fplus_total, beta1)))
-        obs = {"discretization": "implicit", "boundary_layer": 0.0, "l1": l1.tolist(),
-               "l3": l3.tolist()}
-    elif kind == "finite_time":
-        # (27): no set-valued term, and no gain condition for a model error in the paper
-        # ((44) is the super-twisting condition of (43)). Scale the file's gains along the
-        # observer's dilation (L_j ∝ s^(1-β_j)) until L2 > κ f+' and the residual velocity
-        # error L1 (f+'/L2)^(β1/β2) is below ε_v.
-        beta2 = float(po["beta2"])
-        l1_0 = np.asarray(po["l1"], float)
-        l2_0 = np.asarray(po["l2"], float)
-        vrms = np.sqrt(np.mean([s[1] ** 2 for s in _reference_samples(ref)], axis=0))
-        eps = np.maximum(options.velocity_accuracy * vrms, 1e-6)
-        need_top = options.observer_margin * fplus_total
-        p1, p2 = 1.0 - beta1, 1.0 - beta2
-
-        def gains(scale: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-            return l1_0 * scale ** p1, l2_0 * scale ** p2
-
-        def ok(scale: np.ndarray) -> np.ndarray:
-            l1s, l2s = gains(scale)
-            return (l2s >= need_top) & (l1s * (fplus_total / l2s) ** (beta1 / beta2)
-                                        <= 0.5 * eps)
-
-        scale = np.ones(n)
-        while not np.all(ok(scale)):
-            scale = np.where(ok(scale), scale, scale * 1.25)
-        l1, l2 = gains(scale)
-        conds.append(Condition("Remark 6: L2", "L2 > f+ (+ the model input's change over the "
-                                               "delay)", l2, fplus_total))
-        resid = l1 * (fplus_total / l2) ** (beta1 / beta2)
-        conds.append(Condition("(27) accuracy",
-                               "ε_v > L1 (f+/L2)^(β1/β2): the velocity error (27) keeps under a "
-                               f"persistent model error, ε_v = {options.velocity_accuracy:g} x RMS "
-                               "reference velocity (gains of the file scaled along the "
-                               "observer's dilation)", eps, resid))
-        notes.append("observer (27): (44) is the condition of the super-twisting observer (43) "
-                     "(Remark 7, Davila et al.); (27)'s gains come from L2 > f+ and the accuracy "
-                     "condition")
-        obs = {"discretization": "implicit", "l1": l1.tolist(), "l2": l2.tolist()}
-    else:
-        notes.append("observer_type model_free uses no model: it is left as it is "
-                     "(ftc tune-observer chooses its gains from a log)")
+    obs = _observer_design(po, ref, d, k3, law, bounds, options, conds, notes, derived)
     return Design(ctl, obs, conds, notes, derived)
 
 

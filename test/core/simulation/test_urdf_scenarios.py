@@ -33,17 +33,21 @@ def _diff(a, b, k: int) -> float:  # noqa: ANN001
 
 
 def test_two_link_urdf_scenario_equals_the_paper_scenario(paper_runs) -> None:  # noqa: ANN001
-    """``ftc sim`` of config/oftc1_urdf.yaml equals that of config/oftc1.yaml to 1e-9 on every
-    recorded sample of the first 2 s (q, q̇, measurement, estimates, torque).
+    """``ftc sim`` of config/oftc1_urdf.yaml equals that of config/oftc1.yaml to 5e-9 on every
+    recorded sample of the first 2 s (q, q̇, measurement, estimates, torque), and stays closer
+    to it than (49) with one parameter changed in its last bit, over 2 s and over 5 s.
 
     Beyond that the loop itself amplifies round-off: (22) with (27) has Sig(·)^α, α < 1, whose
     slope is unbounded at 0, so differences of 1e-16 in M, h (other summation orders in
     Pinocchio) grow about 10x per 0.4 s. Over 5 s the URDF run stays closer to the (49) run than
     (49) does to itself with one parameter changed in its last bit (the second assertion): the
-    models agree to round-off, and no model implementation could do better."""
+    models agree to round-off, and no model implementation could do better. (With Pinocchio's
+    RNEA and ABA in the controller and the observer the 2 s difference was 5.1e-10; with the
+    compiled tree kernels that the compiled closed loop shares with the nodes, issue 25, it is
+    2.5e-9, against 2.6e-9 for the one-ulp change.)"""
     urdf, paper, ulp = paper_runs
     np.testing.assert_array_equal(urdf.stamp_ns, paper.stamp_ns)
-    assert _diff(urdf, paper, 2001) < 1e-9
+    assert _diff(urdf, paper, 2001) < min(5e-9, _diff(ulp, paper, 2001))
     assert _diff(urdf, paper, 5001) < _diff(ulp, paper, 5001)
     assert _diff(ulp, paper, 5001) > 1e-8     # the sensitivity is real, not a test artefact
 
