@@ -60,14 +60,31 @@ class RobotModel(Protocol):
 # parameters, then the rotor inertias on M's diagonal and constant torque offsets in h (both 0
 # in the paper's arm; what `ftc identify` fits for a real one)
 
-@njit(cache=True)
-def _mass(theta: np.ndarray, q: np.ndarray) -> tuple[float, float, float]:
-    c2 = np.cos(q[1])
-    s2 = np.sin(q[1])
+@njit(cache=True, inline="always")
+def _mass_cs(theta: np.ndarray, c2: float, s2: float) -> tuple[float, float, float]:
+    """:func:`_mass` from cos q2 and sin q2 (the same operations)."""
     m11 = theta[0] + theta[1] + 2.0 * theta[2] * c2 - 2.0 * theta[3] * s2 + theta[8]
     m12 = theta[1] + theta[2] * c2 - theta[3] * s2
     m22 = theta[1] + theta[9]
     return m11, m12, m22
+
+
+@njit(cache=True, inline="always")
+def _bias_cs(theta: np.ndarray, c2: float, s2: float, v: np.ndarray) -> tuple[float, float]:
+    """:func:`_bias` from cos q2 and sin q2 (the same operations)."""
+    b = theta[2] * s2 + theta[3] * c2
+    # C(q, q̇) q̇ with C = [[-2b q̇2, -b q̇2], [b q̇1, 0]]                         (49)
+    h1 = -2.0 * b * v[1] * v[0] - b * v[1] * v[1]
+    h2 = b * v[0] * v[0]
+    # friction f_i = fv_i q̇_i + fc_i sgn(q̇_i)                                  (49)
+    h1 += theta[4] * v[0] + theta[6] * np.sign(v[0]) + theta[10]
+    h2 += theta[5] * v[1] + theta[7] * np.sign(v[1]) + theta[11]
+    return h1, h2
+
+
+@njit(cache=True)
+def _mass(theta: np.ndarray, q: np.ndarray) -> tuple[float, float, float]:
+    return _mass_cs(theta, np.cos(q[1]), np.sin(q[1]))
 
 
 @njit(cache=True)
@@ -84,14 +101,7 @@ def two_link_mass(theta: np.ndarray, q: np.ndarray) -> np.ndarray:
 
 @njit(cache=True)
 def _bias(theta: np.ndarray, q: np.ndarray, v: np.ndarray) -> tuple[float, float]:
-    b = theta[2] * np.sin(q[1]) + theta[3] * np.cos(q[1])
-    # C(q, q̇) q̇ with C = [[-2b q̇2, -b q̇2], [b q̇1, 0]]                         (49)
-    h1 = -2.0 * b * v[1] * v[0] - b * v[1] * v[1]
-    h2 = b * v[0] * v[0]
-    # friction f_i = fv_i q̇_i + fc_i sgn(q̇_i)                                  (49)
-    h1 += theta[4] * v[0] + theta[6] * np.sign(v[0]) + theta[10]
-    h2 += theta[5] * v[1] + theta[7] * np.sign(v[1]) + theta[11]
-    return h1, h2
+    return _bias_cs(theta, np.cos(q[1]), np.sin(q[1]), v)
 
 
 @njit(cache=True)
@@ -107,8 +117,11 @@ def two_link_bias(theta: np.ndarray, q: np.ndarray, v: np.ndarray) -> np.ndarray
 @njit(cache=True)
 def _accel(theta: np.ndarray, q: np.ndarray, v: np.ndarray,
            t1: float, t2: float) -> tuple[float, float]:
-    m11, m12, m22 = _mass(theta, q)
-    h1, h2 = _bias(theta, q, v)
+    # cos q2 and sin q2 once for M and h: the RK4 plant evaluates this 40 times a period
+    c2 = np.cos(q[1])
+    s2 = np.sin(q[1])
+    m11, m12, m22 = _mass_cs(theta, c2, s2)
+    h1, h2 = _bias_cs(theta, c2, s2, v)
     r1 = t1 - h1
     r2 = t2 - h2
     det = m11 * m22 - m12 * m12
