@@ -42,6 +42,9 @@ one-joint placeholder tree, and so on), so numba compiles it once, into its cach
 """
 from __future__ import annotations
 
+import hashlib
+import sys
+from pathlib import Path
 from typing import Any, Callable, NamedTuple
 
 import numpy as np
@@ -62,6 +65,15 @@ from ftc_control.core.observers.model_based import (VelocityObserver, implicit_o
 from ftc_control.errors import FtcInputError
 
 NS = 1_000_000_000
+
+#: The modules whose kernels the loop calls: numba's cache of this module's kernels keys on
+#: this file alone, and keeps the callees' code as it was compiled (numba does not follow
+#: calls into other files), so :func:`_drop_stale_cache` drops that cache when one changes.
+DEPENDS = ("ftc_control.core.functions", "ftc_control.core.implicit",
+           "ftc_control.core.control.laws", "ftc_control.core.control.reference",
+           "ftc_control.core.dynamics.model", "ftc_control.core.dynamics.rigid_body",
+           "ftc_control.core.dynamics.sensor", "ftc_control.core.observers.kalman",
+           "ftc_control.core.observers.model_based")
 
 # isc: the kernel's integer settings
 _N, _STEPS, _PLANT, _OBS, _OBS_KIND, _OBS_SUB, _OBS_MODEL, _LAW, _SWITCH, _CTL_MODEL, \
@@ -293,6 +305,34 @@ def _loop(k0: int, k1: int, isc: np.ndarray, fsc: np.ndarray, st: np.ndarray,
     return -1
 
 
+def _drop_stale_cache() -> None:
+    """Remove numba's cache of this module's kernels if a module of :data:`DEPENDS` changed
+    since it was written (a digest of their sources beside the cache); before any kernel of
+    this module is called. Quiet where the cache folder cannot be written (the kernels are
+    then compiled in memory, as numba does there)."""
+    try:
+        cache_dir = Path(_loop._cache._cache_path)      # numba's folder for this module
+    except AttributeError:
+        return
+    h = hashlib.sha256()
+    for name in DEPENDS:
+        h.update(Path(sys.modules[name].__file__ or "").read_bytes())
+    digest = h.hexdigest()
+    mark = cache_dir / "compiled.depends"
+    try:
+        if mark.read_text() == digest:
+            return
+    except OSError:
+        pass
+    try:
+        for f in list(cache_dir.glob("compiled.*.nbi")) + list(cache_dir.glob("compiled.*.nbc")):
+            f.unlink()
+        cache_dir.mkdir(parents=True, exist_ok=True)
+        mark.write_text(digest)
+    except OSError:
+        pass
+
+
 class CompiledRun(NamedTuple):
     """The recorded signals of :func:`run_compiled` (each of shape (N, n); stamps (N,))."""
 
@@ -430,6 +470,9 @@ def run_compiled(plant: Any, observer: Any, nominal_obs: Any, controller: Contro
         if progress is not None:
             progress(int(k1) / steps)
     return CompiledRun(stamps, *rec)
+
+
+_drop_stale_cache()
 
 
 def _refuse(qm: np.ndarray, k: int, stamps: np.ndarray, is_kalman: bool, n: int) -> None:
