@@ -311,7 +311,7 @@ def _drop_stale_cache() -> None:
     this module is called. Quiet where the cache folder cannot be written (the kernels are
     then compiled in memory, as numba does there)."""
     try:
-X
+        cache_dir = Path(getattr(_loop, "_cache")._cache_path)   # numba's folder for it
     except AttributeError:
         return
     h = hashlib.sha256()
