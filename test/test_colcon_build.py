@@ -307,3 +307,31 @@ def test_ftc_starts_from_the_install(workspace: Workspace, ros_env: dict[str, st
     probe = workspace.probe(sys.executable)
     assert probe["dist_version"] == xml_version, (
         f"setup.py version {probe['dist_version']} differs from package.xml {xml_version}")
+
+
+def _numba_cache(tree: Path) -> dict[str, float]:
+    return {str(p.relative_to(tree)): p.stat().st_mtime
+            for ext in ("*.nbi", "*.nbc") for p in tree.rglob(ext)}
+
+
+def test_numba_kernels_are_compiled_into_the_install(workspace: Workspace,
+                                                     tmp_path: Path) -> None:
+    """setup.py's install step (issue 25) compiled numba's kernels into the install: the cache
+    is there, beside the installed modules, and loading everything the nodes and both loops
+    load (the same warm-up, run again from the install) finds it all there: no file of the
+    cache is added or rewritten."""
+    lib = next((workspace.prefix / "lib").glob("python3*/site-packages")) / PACKAGE
+    before = _numba_cache(lib)
+    for kernel in ("simulation/__pycache__/compiled._loop-",
+                   "observers/__pycache__/model_based.observer_advance-",
+                   "dynamics/__pycache__/rigid_body.tree_rk4-",
+                   "control/__pycache__/laws.ftc_accel-"):
+        assert any(k.startswith("core/" + kernel) and k.endswith(".nbi") for k in before), (
+            f"no numba cache of {kernel} in {lib}")
+    again = subprocess.run([sys.executable, "-m", "ftc_control.cli.warm", "--quiet"],
+                           env=dict(workspace.env, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST"),
+                           cwd=tmp_path, capture_output=True, text=True, timeout=BUILD_TIMEOUT_S)
+    assert again.returncode == 0, again.stderr[-3000:]
+    after = _numba_cache(lib)
+    assert after == before, (f"compiled again from the install: "
+                             f"{sorted(set(after.items()) ^ set(before.items()))[:10]}")
