@@ -12,19 +12,24 @@ export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
 # uv installs the pinned wheels in parallel and compiles no bytecode ahead (17 s here against
 # 50 s for pip on an empty cache); pip takes over if uv cannot (a network it does not reach).
 # Then numba's kernels are compiled into its cache (ftc_control/cli/warm.py), once per
-# install, so that no node compiles them on its first start (issue 25).
+# install, so that no node compiles them on its first start (issue 25); and the bytecode of
+# every module (--compile-bytecode, compileall), which a process started with
+# PYTHONDONTWRITEBYTECODE=1 would otherwise compile anew each time (a node's start: 0.8 s of
+# CPU to its first message with it, 1.9 s without, here).
 UV_VERSION := 0.13.15
 
 $(STAMP): requirements.txt setup.py package.xml
 	@$(PYTHON) -c 'import sys; sys.exit(0 if sys.version_info[:2] == (3, 11) else "ftc_control needs Python 3.11 (the ROS 2 Jazzy wheels are built for it); set PYTHON=python3.11")'
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet 'uv==$(UV_VERSION)' \
-	  && $(BIN)/uv pip install --quiet --native-tls --python $(BIN)/python -r requirements.txt \
+	  && $(BIN)/uv pip install --quiet --native-tls --compile-bytecode --python $(BIN)/python \
+	     -r requirements.txt \
 	  && $(BIN)/uv pip install --quiet --native-tls --python $(BIN)/python --no-deps -e . \
 	  || { echo "uv failed: installing with pip"; \
 	       $(BIN)/python -m pip install --quiet --upgrade 'pip==26.3' \
-	       && $(BIN)/python -m pip install --quiet -r requirements.txt \
+	       && $(BIN)/python -m pip install --quiet --compile -r requirements.txt \
 	       && $(BIN)/python -m pip install --quiet --no-deps --no-build-isolation -e .; }
+	$(BIN)/python -m compileall -q ftc_control
 	$(BIN)/python -m ftc_control.cli.warm
 	@touch $@
 
