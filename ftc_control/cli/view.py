@@ -160,214 +160,225 @@ def start_server(address: str, port: int, context: Any, listener: Any) -> Any:
                        f"({text})") from None
 
 
+class _View:
+    """The view's work on the node it is given (topics found, channels served, /tf
+    added); :func:`make_view_node` builds the rclpy node around it."""
+
+    def __init__(self, node: Any, options: argparse.Namespace, kin: Any, fox: Any,
+                 server: Any, listener: _Listener) -> None:
+        self.node, self.options, self.kin, self.fox = node, options, kin, fox
+        self.server, self.listener = server, listener
+        self.exclude = re.compile(self.options.exclude) if self.options.exclude else None
+        self.started = time.monotonic()
+        self.channels: dict[str, Any] = {}      # topic -> foxglove Channel
+        self.types: dict[str, str] = {}         # ROS topic -> type
+        self.latched: dict[str, bytes] = {}     # topic -> last transient-local message
+        self.latching: set[str] = set()          # ROS topics offered transient local
+        self.subs: dict[str, Any] = {}
+        self.runs: dict[str, Any] = {}          # namespace -> RunTf
+        self.roles: dict[str, tuple[str, str, int]] = {}   # ROS topic -> role
+        self.skipped: set[str] = set()
+        self.sim_ns = 0                          # latest root /clock (0: none)
+        self.last_time_broadcast = 0.0
+        self.pending: dict[str, list[float]] = {}   # latched topic -> when to resend
+        self.sent = 0
+        self.discover()
+        self.node.create_timer(0.5, self.discover)
+        self.node.create_timer(0.05, self.service)
+
+    # ---------------------------------------------------------------- channels
+    def _channel(self, topic: str, msgtype: str) -> Any:
+        from ftc_control.bags import msgdefs
+        import foxglove
+        ch = self.channels.get(topic)
+        if ch is None:
+            schema = foxglove.Schema(name=msgtype, encoding="ros2msg",
+                                     data=msgdefs.message_definition(msgtype).encode())
+            ch = self.channels[topic] = foxglove.Channel(
+                topic, schema=schema, message_encoding="cdr", context=self.fox)
+        return ch
+
+    def discover(self) -> None:
+        from ftc_control.bags import msgdefs
+        from ftc_control.messages import tf
+        from ftc_control.nodes import bag_qos
+        ours = {t for run in self.runs.values() for t in tf.topics_of(run.namespace)}
+        for topic, types in self.node.get_topic_names_and_types():
+            if topic in self.types or topic in self.skipped or topic in ours:
+                continue
+            if self.exclude is not None and self.exclude.search(topic):
+                continue
+            if len(types) != 1:
+                self._skip(topic, f"it has {len(types)} types {types}")
+                continue
+            infos = self.node.get_publishers_info_by_topic(topic)
+            if not infos:
+                continue
+            msgtype = msgdefs.normalize_type_name(types[0])
+            try:
+                self._channel(topic, msgtype)
+            except FtcError as exc:
+                self._skip(topic, str(exc))
+                continue
+            self.types[topic] = msgtype
+            offered = [bag_qos.from_rclpy(i.qos_profile) for i in infos]
+            if all(p["durability"] == "transient_local" for p in offered):
+                self.latching.add(topic)
+            role = tf.role_of(topic) if msgtype == "sensor_msgs/msg/JointState" else None
+            if role is not None and self.kin is not None:
+                self._arm(topic, role)
+
+    def _arm(self, topic: str, role: tuple[str, str, int]) -> None:
+        from ftc_control.messages import tf
+        ns, kind, rank = role
+        run = self.runs.get(ns)
+        if run is None:
+            mine = tf.topics_of(ns)
+            if clash := [t for t in mine if t in self.types]:
+                self._skip(topic, f"the graph publishes {clash}: serving those as they "
+                                  "are, no TF of ours")
+                return
+            run = self.runs[ns] = tf.RunTf(self.kin, ns, self.options.tf_rate, self.options.joints)
+            run.started = True          # /tf_static, /robot_description: latched here
+            self._channel(run.tf_topic, tf.TF_TYPE)
+            self._channel(run.static_topic, tf.TF_TYPE)
+            self._channel(run.description_topic, tf.STRING_TYPE)
+            self.latched[run.static_topic] = tf.static_message(self.kin, 0, ns)
+            self.latched[run.description_topic] = tf.encode_string(self.kin.text)
+        self.roles[topic] = role
+
+    def _skip(self, topic: str, why: str) -> None:
+        self.skipped.add(topic)
+        if not self.options.quiet:
+            self.node.get_logger().warning(f"not serving '{topic}': {why}")
+
+    # ---------------------------------------------------------------- subscriptions
+    def _drives(self, topic: str) -> Any:
+        """The RunTf this JointState topic drives (the best source of its arm), or None."""
+        role = self.roles.get(topic)
+        if role is None:
+            return None
+        ns, kind, rank = role
+        if kind == "truth" and rank != min(r[2] for r in self.roles.values()
+                                           if r[0] == ns and r[1] == "truth"):
+            return None
+        return self.runs.get(ns)
+
+    def _needed(self, watched: set[str]) -> set[str]:
+        need = {t for t in watched if t in self.types}
+        for topic in self.roles:
+            run = self._drives(topic)
+            if run is not None and run.tf_topic in watched:
+                need.add(topic)
+        if "/clock" in self.types:
+            need.add("/clock")
+        return need
+
+    def service(self) -> None:
+        watched, fresh = self.listener.snapshot()
+        need = self._needed(watched)
+        for topic in list(self.subs):
+            if topic not in need:
+                self.node.destroy_subscription(self.subs.pop(topic))
+        for topic in need - set(self.subs):
+            self._subscribe(topic, watched)
+        now = time.monotonic()
+        for topic in fresh & set(self.latched):
+            # now and again a little later: the subscription may reach the server's
+            # sink after its callback has run
+            self.pending[topic] = [now, now + 0.3, now + 1.0]
+        for topic, due in list(self.pending.items()):
+            if due and now >= due[0]:
+                due.pop(0)
+                if topic in self.latched:
+                    self.channels[topic].log(self.latched[topic], log_time=self._now())
+            if not due:
+                del self.pending[topic]
+        if self.options.duration is not None and now - self.started >= self.options.duration:
+            raise KeyboardInterrupt   # ends the spin like a signal; exit status 0
+
+    def _now(self) -> int:
+        return self.sim_ns if self.sim_ns else time.time_ns()
+
+    def _subscribe(self, topic: str, watched: set[str]) -> None:
+        from ftc_control.nodes import bag_qos
+        from ftc_control.nodes.bag_recorder import message_class
+        try:
+            cls = message_class(self.types[topic])
+        except FtcError as exc:
+            self._skip(topic, str(exc))
+            return
+        infos = self.node.get_publishers_info_by_topic(topic)
+        offered = [bag_qos.from_rclpy(i.qos_profile) for i in infos]
+        holder: list[Any] = []
+        sub = self.node.create_subscription(cls, topic, self._callback(topic, cls, holder),
+                                       subscription_qos(offered, self.options.reliable),
+                                       raw=True)
+        holder.append(sub)
+        self.subs[topic] = sub
+
+    def _callback(self, topic: str, cls: Any, holder: list[Any]) -> Any:
+        from ftc_control.messages.joint_state import peek_stamp
+        channel = self.channels[topic]
+        role = self.roles.get(topic)
+        run0 = self._drives(topic)
+        tf_channel = self.channels[run0.tf_topic] if run0 is not None else None
+        latching = topic in self.latching
+        is_clock = topic == "/clock"
+
+        def one(data: bytes, info: dict[str, Any]) -> None:
+            if is_clock:
+                stamp = peek_stamp(data)
+                if stamp is not None:
+                    self.sim_ns = stamp
+            log = self.sim_ns if self.sim_ns else (
+                info.get("received_timestamp") or time.time_ns())
+            channel.log(data, log_time=log)
+            if latching:
+                self.latched[topic] = data
+            # the arm's best source may have appeared since (ground truth after
+            # /joint_states): asked again each time, a few dict lookups
+            run = self._drives(topic) if role is not None else None
+            if run is not None and tf_channel is not None and tf_channel.has_sinks():
+                try:
+                    out = run.messages(role[1], data)
+                except FtcInputError as exc:
+                    self.runs.pop(role[0], None)
+                    self.node.get_logger().warning(f"no /tf from '{topic}': {exc}")
+                    return
+                for _, blob in out:
+                    tf_channel.log(blob, log_time=log)
+
+        def on_message(data: bytes, info: dict[str, Any]) -> None:
+            one(data, info)
+            handle = holder[0].handle
+            while True:   # every message that is already there, in one wake-up
+                got = handle.take_message(cls, True)
+                if got is None:
+                    break
+                one(got[0], got[1])
+            if is_clock and self.sim_ns:
+                wall = time.monotonic()
+                if wall - self.last_time_broadcast >= 0.05:
+                    self.last_time_broadcast = wall
+                    self.server.broadcast_time(self.sim_ns)
+
+        return on_message
+
+    def before_shutdown(self) -> None:
+        self.server.stop()
+
+
 def make_view_node(context: Any, options: argparse.Namespace, kin: Any, fox: Any,
                    server: Any, listener: _Listener) -> Any:
     """The rclpy node of ``ftc view`` (built here so that rclpy is imported only to run)."""
-    import foxglove
     from rclpy.node import Node
 
-    from ftc_control.bags import msgdefs
-    from ftc_control.messages import tf
-    from ftc_control.messages.joint_state import peek_stamp
-    from ftc_control.nodes import bag_qos
-    from ftc_control.nodes.bag_recorder import message_class
-
-    exclude = re.compile(options.exclude) if options.exclude else None
-
-    class View(Node):
-        def __init__(self) -> None:
-            super().__init__("ftc_view", context=context)
-            self.started = time.monotonic()
-            self.channels: dict[str, Any] = {}      # topic -> foxglove Channel
-            self.types: dict[str, str] = {}         # ROS topic -> type
-            self.latched: dict[str, bytes] = {}     # topic -> last transient-local message
-            self.latching: set[str] = set()          # ROS topics offered transient local
-            self.subs: dict[str, Any] = {}
-            self.runs: dict[str, Any] = {}          # namespace -> RunTf
-            self.roles: dict[str, tuple[str, str, int]] = {}   # ROS topic -> role
-            self.skipped: set[str] = set()
-            self.sim_ns = 0                          # latest root /clock (0: none)
-            self.last_time_broadcast = 0.0
-            self.pending: dict[str, list[float]] = {}   # latched topic -> when to resend
-            self.sent = 0
-            self.discover()
-            self.create_timer(0.5, self.discover)
-            self.create_timer(0.05, self.service)
-
-        # ---------------------------------------------------------------- channels
-        def _channel(self, topic: str, msgtype: str) -> Any:
-            ch = self.channels.get(topic)
-            if ch is None:
-                schema = foxglove.Schema(name=msgtype, encoding="ros2msg",
-                                         data=msgdefs.message_definition(msgtype).encode())
-                ch = self.channels[topic] = foxglove.Channel(
-                    topic, schema=schema, message_encoding="cdr", context=fox)
-            return ch
-
-        def discover(self) -> None:
-            ours = {t for run in self.runs.values() for t in tf.topics_of(run.namespace)}
-            for topic, types in self.get_topic_names_and_types():
-                if topic in self.types or topic in self.skipped or topic in ours:
-                    continue
-                if exclude is not None and exclude.search(topic):
-                    continue
-                if len(types) != 1:
-                    self._skip(topic, f"it has {len(types)} types {types}")
-                    continue
-                infos = self.get_publishers_info_by_topic(topic)
-                if not infos:
-                    continue
-                msgtype = msgdefs.normalize_type_name(types[0])
-                try:
-                    self._channel(topic, msgtype)
-                except FtcError as exc:
-                    self._skip(topic, str(exc))
-                    continue
-                self.types[topic] = msgtype
-                offered = [bag_qos.from_rclpy(i.qos_profile) for i in infos]
-                if all(p["durability"] == "transient_local" for p in offered):
-                    self.latching.add(topic)
-                role = tf.role_of(topic) if msgtype == "sensor_msgs/msg/JointState" else None
-                if role is not None and kin is not None:
-                    self._arm(topic, role)
-
-        def _arm(self, topic: str, role: tuple[str, str, int]) -> None:
-            ns, kind, rank = role
-            run = self.runs.get(ns)
-            if run is None:
-                mine = tf.topics_of(ns)
-                if clash := [t for t in mine if t in self.types]:
-                    self._skip(topic, f"the graph publishes {clash}: serving those as they "
-                                      "are, no TF of ours")
-                    return
-                run = self.runs[ns] = tf.RunTf(kin, ns, options.tf_rate, options.joints)
-                run.started = True          # /tf_static, /robot_description: latched here
-                self._channel(run.tf_topic, tf.TF_TYPE)
-                self._channel(run.static_topic, tf.TF_TYPE)
-                self._channel(run.description_topic, tf.STRING_TYPE)
-                self.latched[run.static_topic] = tf.static_message(kin, 0, ns)
-                self.latched[run.description_topic] = tf.encode_string(kin.text)
-            self.roles[topic] = role
-
-        def _skip(self, topic: str, why: str) -> None:
-            self.skipped.add(topic)
-            if not options.quiet:
-                self.get_logger().warning(f"not serving '{topic}': {why}")
-
-        # ---------------------------------------------------------------- subscriptions
-        def _drives(self, topic: str) -> Any:
-            """The RunTf this JointState topic drives (the best source of its arm), or None."""
-            role = self.roles.get(topic)
-            if role is None:
-                return None
-            ns, kind, rank = role
-            if kind == "truth" and rank != min(r[2] for r in self.roles.values()
-                                               if r[0] == ns and r[1] == "truth"):
-                return None
-            return self.runs.get(ns)
-
-        def _needed(self, watched: set[str]) -> set[str]:
-            need = {t for t in watched if t in self.types}
-            for topic in self.roles:
-                run = self._drives(topic)
-                if run is not None and run.tf_topic in watched:
-                    need.add(topic)
-            if "/clock" in self.types:
-                need.add("/clock")
-            return need
-
-        def service(self) -> None:
-            watched, fresh = listener.snapshot()
-            need = self._needed(watched)
-            for topic in list(self.subs):
-                if topic not in need:
-                    self.destroy_subscription(self.subs.pop(topic))
-            for topic in need - set(self.subs):
-                self._subscribe(topic, watched)
-            now = time.monotonic()
-            for topic in fresh & set(self.latched):
-                # now and again a little later: the subscription may reach the server's
-                # sink after its callback has run
-                self.pending[topic] = [now, now + 0.3, now + 1.0]
-            for topic, due in list(self.pending.items()):
-                if due and now >= due[0]:
-                    due.pop(0)
-                    if topic in self.latched:
-                        self.channels[topic].log(self.latched[topic], log_time=self._now())
-                if not due:
-                    del self.pending[topic]
-            if options.duration is not None and now - self.started >= options.duration:
-                raise KeyboardInterrupt   # ends the spin like a signal; exit status 0
-
-        def _now(self) -> int:
-            return self.sim_ns if self.sim_ns else time.time_ns()
-
-        def _subscribe(self, topic: str, watched: set[str]) -> None:
-            try:
-                cls = message_class(self.types[topic])
-            except FtcError as exc:
-                self._skip(topic, str(exc))
-                return
-            infos = self.get_publishers_info_by_topic(topic)
-            offered = [bag_qos.from_rclpy(i.qos_profile) for i in infos]
-            holder: list[Any] = []
-            sub = self.create_subscription(cls, topic, self._callback(topic, cls, holder),
-                                           subscription_qos(offered, options.reliable),
-                                           raw=True)
-            holder.append(sub)
-            self.subs[topic] = sub
-
-        def _callback(self, topic: str, cls: Any, holder: list[Any]) -> Any:
-            channel = self.channels[topic]
-            role = self.roles.get(topic)
-            run0 = self._drives(topic)
-            tf_channel = self.channels[run0.tf_topic] if run0 is not None else None
-            latching = topic in self.latching
-            is_clock = topic == "/clock"
-
-            def one(data: bytes, info: dict[str, Any]) -> None:
-                if is_clock:
-                    stamp = peek_stamp(data)
-                    if stamp is not None:
-                        self.sim_ns = stamp
-                log = self.sim_ns if self.sim_ns else (
-                    info.get("received_timestamp") or time.time_ns())
-                channel.log(data, log_time=log)
-                if latching:
-                    self.latched[topic] = data
-                # the arm's best source may have appeared since (ground truth after
-                # /joint_states): asked again each time, a few dict lookups
-                run = self._drives(topic) if role is not None else None
-                if run is not None and tf_channel is not None and tf_channel.has_sinks():
-                    try:
-                        out = run.messages(role[1], data)
-                    except FtcInputError as exc:
-                        self.runs.pop(role[0], None)
-                        self.get_logger().warning(f"no /tf from '{topic}': {exc}")
-                        return
-                    for _, blob in out:
-                        tf_channel.log(blob, log_time=log)
-
-            def on_message(data: bytes, info: dict[str, Any]) -> None:
-                one(data, info)
-                handle = holder[0].handle
-                while True:   # every message that is already there, in one wake-up
-                    got = handle.take_message(cls, True)
-                    if got is None:
-                        break
-                    one(got[0], got[1])
-                if is_clock and self.sim_ns:
-                    wall = time.monotonic()
-                    if wall - self.last_time_broadcast >= 0.05:
-                        self.last_time_broadcast = wall
-                        server.broadcast_time(self.sim_ns)
-
-            return on_message
-
-        def before_shutdown(self) -> None:
-            server.stop()
-
-    return View()
+    node = Node("ftc_view", context=context)
+    view = _View(node, options, kin, fox, server, listener)
+    node.before_shutdown = view.before_shutdown   # type: ignore[attr-defined]
+    node.ftc_view = view                          # type: ignore[attr-defined]
+    return node
 
 
 def load_kinematics(urdf: str | None) -> Any:
