@@ -30,7 +30,7 @@ _OPTION_OF = {"names": "--names", "velocity_cols": "--velocity-cols",
 def register(sub: Any) -> None:
     """Add ``identify`` to the ``ftc`` sub-commands."""
     from ftc_control.cli.observe import add_input_arguments
-    from ftc_control.offline_observation.identify import MAX_CONDITION
+    from ftc_control.offline_observation.identify import MAX_CONDITION, PLANT_MODES
 
     p = sub.add_parser(
         "identify", help="identify inertials, friction and rotor inertia from a log with torques",
@@ -41,11 +41,16 @@ def register(sub: Any) -> None:
                     "with physically consistent link inertials (mass > 0, inertia about the\n"
                     "centre of mass positive definite, triangle inequality). Velocities and\n"
                     "accelerations come from the log's velocities or its positions, filtered\n"
-                    "forwards and backwards. Writes IDENTIFIED.yaml (a params file every node\n"
-                    "and tool takes), IDENTIFIED.urdf beside it (the identified inertials), and\n"
-                    "a report IDENTIFIED.md + IDENTIFIED.png (torque prediction per joint,\n"
-                    "identified against the URDF). With --validate: the torque prediction of\n"
-                    "an identified file on another log.",
+                    "forwards and backwards, at a cutoff the log chooses (each candidate's fit\n"
+                    "predicts the time blocks it did not see; --cutoff to give one). Writes\n"
+                    "IDENTIFIED.yaml (a params file every node and tool takes), IDENTIFIED.urdf\n"
+                    "beside it (the identified inertials), and a report IDENTIFIED.md +\n"
+                    "IDENTIFIED.png (torque prediction per joint, identified against the URDF)\n"
+                    "+ IDENTIFIED_cutoff.png (the validation curve of the cutoff). --plant keep\n"
+                    "leaves the simulated plant as the input had it (a MuJoCo plant, its model\n"
+                    "errors): only the controller's and the observer's model is identified.\n"
+                    "With --validate: the torque prediction of an identified file on another\n"
+                    "log.",
         epilog="examples:\n"
                "  ftc identify ur_log.csv --params ur10e.yaml --output ur10e_identified.yaml \\\n"
                "      --position-cols 1-6 --velocity-cols 7-12 --effort-cols 13-18 \\\n"
@@ -54,6 +59,8 @@ def register(sub: Any) -> None:
                "      --position-cols 1-6 --velocity-cols 7-12 --effort-cols 13-18 \\\n"
                "      --effort-scale 10.0,10.6956,8.4566,9.0029,9.48,10.1232\n"
                "  ftc identify panda_run_bag/ --params config/panda_observer.yaml -o panda_id.yaml\n"
+               "  ftc identify excitation_bag/ --params my_scenario.yaml -o believed.yaml \\\n"
+               "      --plant keep     # the same plant, the controller on the identified model\n"
                "Method, and the data to record: docs/identification.md.",
         formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("input", metavar="LOG", nargs="?",
@@ -75,8 +82,10 @@ def register(sub: Any) -> None:
                    help="where velocities come from: the log's (auto, when every sample has "
                         "one) or the filtered positions' derivative")
     g.add_argument("--cutoff", type=float, default=0.0, metavar="HZ",
-                   help="low-pass cutoff [Hz] (default 0: 8 x the top frequency of the "
-                        "motion, at least 1 Hz)")
+                   help="low-pass cutoff [Hz] (default 0: chosen by the log itself: 5-fold "
+                        "blocked validation over cutoffs from 0.5 Hz to 0.25 x the sample "
+                        "rate, each fit predicting the blocks it did not see; the curve goes "
+                        "to IDENTIFIED.md and IDENTIFIED_cutoff.png)")
     g.add_argument("--filter-order", type=int, default=4, metavar="N",
                    help="Butterworth order of each pass (default 4)")
     g.add_argument("--velocity-zero", type=float, default=1e-3, metavar="V",
@@ -89,6 +98,12 @@ def register(sub: Any) -> None:
     g.add_argument("--max-condition", type=float, default=MAX_CONDITION, metavar="C",
                    help=f"refuse a log whose base regressor's condition number exceeds this "
                         f"(default {MAX_CONDITION:g})")
+    p.add_argument("--plant", choices=PLANT_MODES, default="identified",
+                   help="the plant_simulator of IDENTIFIED.yaml: 'identified' (default) makes "
+                        "the simulated plant the identified model too; 'keep' copies the "
+                        "input's plant section unchanged (engine, mjcf_path, its URDF and model "
+                        "errors), so that only what the controller and the observer believe "
+                        "(urdf_path, nominal_model.*) becomes the identified model")
     p.add_argument("--no-figure", action="store_true", help="no IDENTIFIED.png")
     p.add_argument("--force", action="store_true", help="overwrite the outputs")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -136,6 +151,42 @@ def figure(path: Path, joints: Any, t: np.ndarray, tau: np.ndarray, urdf: np.nda
     return path
 
 
+def cutoff_figure(path: Path, choice: Any, title: str) -> Path:
+    """The validation curve of the cutoff: held-out torque RMS against the cutoff (both
+    curves of :class:`~ftc_control.core.dynamics.identification.CutoffChoice`), the choice
+    marked."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(8, 4.2))
+    c = choice.candidates
+    ax.loglog(c, choice.score, "o-", color="tab:blue", ms=4,
+              label=f"fitted at the cutoff, predicted from the motion filtered at "
+                    f"{choice.prediction_cutoff_hz:g} Hz (chooses)")
+    ax.loglog(c, choice.score_own, "s--", color="tab:gray", ms=3, lw=0.8,
+              label="fitted and predicted at the cutoff")
+    k = int(np.argmin(choice.score))
+    ax.axvline(choice.cutoff_hz, color="tab:red", lw=0.8)
+    ax.annotate(f"chosen: {choice.cutoff_hz:g} Hz ({choice.score[k]:.4g} N·m)",
+                (choice.cutoff_hz, choice.score[k]), textcoords="offset points",
+                xytext=(8, 12), fontsize=8, color="tab:red")
+    ax.set_xlabel("cutoff [Hz]")
+    ax.set_ylabel("held-out torque RMS [N·m]\n(against the unfiltered torque)", fontsize=8)
+    ax.grid(alpha=0.3, which="both")
+    ax.legend(fontsize=7)
+    ax.set_title(title, fontsize=9)
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    return path
+
+
+def _cutoff_path(out: Path) -> Path:
+    return out.with_name(out.stem + "_cutoff.png")
+
+
 def _spec(args: argparse.Namespace, recorded: dict | None = None) -> Any:
     from ftc_control.core.dynamics.identification import FilterSpec
 
@@ -153,7 +204,24 @@ def _report(path: Path, ident: Any) -> Path:
 
     P, U = ident.params, ident.prior
     lines = [f"# ftc identify: {ident.log.source.name}", ""]
-    lines += [f"- {line.strip()}" for line in summary_lines(ident)[:4]]
+    head = summary_lines(ident)
+    lines += [f"- {line.strip()}" for line in head[:next(i for i, x in enumerate(head) if x.startswith("torque RMS"))]]
+    ch = ident.cutoff_choice
+    if ch is not None:
+        lines += ["", "## The filter, chosen by the log", "",
+                  f"{ch.describe()}. Each candidate cutoff filters the log; the inner part of "
+                  f"the log (the same {ch.scored} instants for every candidate) is cut into "
+                  f"{ch.folds} time blocks, and each block's unfiltered torque is predicted "
+                  "with the parameters fitted on the rest of the log (the prior-weighted least "
+                  "squares, a guard of 1 / cutoff around the block left out).", "",
+                  f"| cutoff [Hz] | held-out RMS [N·m], motion at "
+                  f"{ch.prediction_cutoff_hz:g} Hz | held-out RMS [N·m], motion at the "
+                  "cutoff | |", "|---|---|---|---|"]
+        for c, sc, so in zip(ch.candidates, ch.score, ch.score_own):
+            mark = "**chosen**" if c == ch.cutoff_hz else (
+                "prediction filter" if c == ch.prediction_cutoff_hz else "")
+            lines.append(f"| {c:g} | {sc:.5g} | {so:.5g} | {mark} |")
+        lines += ["", f"Figure: {_cutoff_path(path).name}.", ""]
     lines += ["", "## Torque prediction on the fitted log (RMS, N·m)", "",
               "| joint | URDF | identified | unconstrained floor |", "|---|---|---|---|"]
     ru, ri = ident.rms("urdf"), ident.rms("identified")
@@ -208,7 +276,8 @@ def run(args: argparse.Namespace) -> int:
                                  prior_weight=args.prior_weight,
                                  with_offset=not args.no_offset,
                                  max_condition=args.max_condition, progress=progress)
-        yaml_path, urdf_path = IF.write_identified(out, ident, overwrite=args.force)
+        yaml_path, urdf_path = IF.write_identified(out, ident, overwrite=args.force,
+                                                   plant=args.plant)
     except FtcParameterError as exc:
         if exc.name in _OPTION_OF:
             raise FtcParameterError(_OPTION_OF[exc.name], str(exc).split(": ", 1)[-1]) \
@@ -229,6 +298,11 @@ def run(args: argparse.Namespace) -> int:
                      f"ftc identify {ident.log.source.name}: torque prediction on the fitted "
                      "log")
         print(f"  figure: {png}")
+        if ident.cutoff_choice is not None:
+            cpng = cutoff_figure(_cutoff_path(out), ident.cutoff_choice,
+                                 f"ftc identify {ident.log.source.name}: the cutoff chosen by "
+                                 "blocked validation")
+            print(f"  figure: {cpng}")
     return 0
 
 

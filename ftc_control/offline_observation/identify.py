@@ -13,6 +13,7 @@ beside the URDF's.
 """
 from __future__ import annotations
 
+import copy
 import json
 import math
 import os
@@ -34,7 +35,7 @@ from ftc_control.errors import FtcInputError, FtcParameterError
 from ftc_control.offline_observation.log import JointLog
 from ftc_control.offline_observation.read import read_log
 
-__all__ = ["MAX_CONDITION", "Setup", "TorqueLog", "Identified", "Validation", "load_setup",
+__all__ = ["MAX_CONDITION", "PLANT_MODES", "Setup", "TorqueLog", "Identified", "Validation", "load_setup",
            "read_torques", "identify_file", "write_identified", "validate_file",
            "identified_urdf", "original_inertials"]
 
@@ -82,7 +83,8 @@ class Setup:
         return tuple(self.params["joints"])
 
 
-def load_setup(params: str | Path, urdf: str | Path | None = None) -> Setup:
+def load_setup(params: str | Path, urdf: str | Path | None = None,
+               section: str | None = None) -> Setup:
     """The params file's URDF model and time base.
 
     Parameters
@@ -91,6 +93,9 @@ def load_setup(params: str | Path, urdf: str | Path | None = None) -> Setup:
         A ROS 2 params file with a URDF (``urdf_path`` or ``robot_description``).
     urdf : str or Path, optional
         A URDF file used instead of the params file's.
+    section : str, optional
+        The node whose model to take (default: the first of velocity_observer,
+        ftc_controller and plant_simulator the file has a section for).
 
     Raises
     ------
@@ -102,7 +107,11 @@ def load_setup(params: str | Path, urdf: str | Path | None = None) -> Setup:
     if not isinstance(doc, Mapping):
         raise FtcParameterError("params", f"{path}: expected a ROS 2 params file")
     doc = dict(doc)
-    section = next((s for s in _SECTIONS if S.node_key(doc, s)), "velocity_observer")
+    if section is None:
+        section = next((s for s in _SECTIONS if S.node_key(doc, s)), "velocity_observer")
+    elif section not in _SECTIONS:
+        raise FtcParameterError("section", f"expected one of {', '.join(_SECTIONS)}, got "
+                                           f"{section!r}")
     table = {sp.name for sp in S.TABLES[section]}
     values = {k: v for k, v in S.node_section(doc, "/**", path).items() if k in table}
     key = S.node_key(doc, section)
@@ -243,6 +252,8 @@ class Identified:
     rows : ndarray of bool, shape (M, n)
         The equations fitted (joints in motion).
     elapsed_s : float
+    cutoff_choice : CutoffChoice or None
+        How the cutoff was chosen (None: given by the caller).
     """
 
     setup: Setup
@@ -255,6 +266,7 @@ class Identified:
     W: np.ndarray = field(repr=False)
     rows: np.ndarray = field(repr=False)
     elapsed_s: float = 0.0
+    cutoff_choice: ID.CutoffChoice | None = None
 
     @property
     def params(self) -> ID.Parameters:
@@ -292,12 +304,21 @@ def identify_file(source: str | Path, setup: Setup, *, fmt: str = "auto",
     log = read_torques(source, setup, fmt=fmt, topic=topic, csv=csv,
                        effort_scale=effort_scale, velocities=velocities)
     if progress:
-        progress(0.1)
+        progress(0.05)
+    base = ID.base_parameters(setup.model, with_offset=with_offset)
+    prior = ID.urdf_parameters(setup.model)
+    spec = ID.FilterSpec() if spec is None else spec
+    choice = None
+    if not spec.cutoff_hz:
+        # the filter the data chooses: blocked validation on the log itself
+        choice = ID.choose_cutoff(setup.model, base, prior, log.t, log.q, log.tau, log.v,
+                                  log.reset, spec, prior_weight=prior_weight,
+                                  with_offset=with_offset, progress=_stage(progress, 0.05, 0.6))
+        spec = replace(spec, cutoff_hz=choice.cutoff_hz)
     motion = ID.prepare_motion(log.t, log.q, log.tau, log.v, spec, reset=log.reset)
     W = ID.full_regressor(setup.model, motion)
     if progress:
-        progress(0.4)
-    base = ID.base_parameters(setup.model, with_offset=with_offset)
+        progress(0.7)
     rows = ID.moving_rows(motion)
     idle = [setup.joints[j] for j in range(len(setup.joints)) if not rows[:, j].any()]
     if idle:
@@ -313,14 +334,13 @@ def identify_file(source: str | Path, setup: Setup, *, fmt: str = "auto",
                             f"motion: {', '.join(ex.weakest)}. Record a richer motion "
                             "(docs/identification.md)")
     if progress:
-        progress(0.5)
-    prior = ID.urdf_parameters(setup.model)
+        progress(0.75)
     fit = ID.fit(W, motion.tau, prior, base, prior_weight=prior_weight,
                  with_offset=with_offset, rows=rows, max_iterations=300)
     if progress:
         progress(1.0)
     return Identified(setup, log, motion, base, ex, fit, prior, W, rows,
-                      time.perf_counter() - t0)
+                      time.perf_counter() - t0, choice)
 
 
 # --- writing ---------------------------------------------------------------------------------
@@ -379,45 +399,146 @@ def _per_joint(x: np.ndarray) -> list[float]:
     return [float(f"{v:.6g}") for v in x]
 
 
-def identified_document(ident: Identified, urdf_name: str) -> dict[str, Any]:
-    """The params file with the identified model: ``urdf_path`` (IDENTIFIED.urdf, relative),
-    and ``model.*`` / ``nominal_model.*`` friction, armature and offset, under ``/**``; each
-    node section's own model keys (merged into the URDF or fitted) removed."""
+#: ``--plant``: what the plant of the written params file is.
+PLANT_MODES = ("identified", "keep")
+#: Plant parameters that name a file, resolved against the params file's folder.
+_PATH_KEYS = ("urdf_path", "mjcf_path")
+
+
+def _node_name(key: str) -> str:
+    """A params file's section key as a node name (``/**`` stays)."""
+    if key == "/**":
+        return key
+    return key[4:] if key.startswith("/**/") else key.lstrip("/")
+
+
+def _moved_path(value: Any, src_dir: Path, out_dir: Path) -> Any:
+    """A relative file parameter of the input, as the output (in ``out_dir``) must write it
+    to name the same file: unchanged when the folders are the same or the value is not a
+    relative path (``package://``, absolute, empty); else absolute."""
+    if (not isinstance(value, str) or not value or "://" in value
+            or Path(value).expanduser().is_absolute()
+            or src_dir.resolve() == out_dir.resolve()):
+        return value
+    cand = src_dir / value
+    return str(cand.resolve()) if cand.exists() else value
+
+
+def identified_document(ident: Identified, urdf_name: str, plant: str = "identified",
+                        out_dir: Path | None = None) -> dict[str, Any]:
+    """The params file with the identified model.
+
+    ``plant="identified"`` (``ftc identify --plant identified``, the default): ``urdf_path``
+    (IDENTIFIED.urdf, relative) and ``model.*`` / ``nominal_model.*`` friction, armature
+    and offset under ``/**``; each node section's own model keys (merged into the URDF or
+    fitted) and ``urdf_path`` / ``robot_description`` / ``mjcf_path`` removed: every node,
+    the plant too, is the identified model.
+
+    ``plant="keep"``: only what the controller and the observer believe changes. ``/**``
+    holds the identified ``urdf_path`` and ``nominal_model.*`` (the plant reads neither
+    ``nominal_model.*`` nor, then, the shared ``urdf_path``), no ``model.*`` and no
+    ``robot_description``; the ``plant_simulator`` section is the input's, copied as it is
+    (keys this version does not know too: ``engine``, ``mjcf_path``, ...), with the shared
+    keys it read from the input's ``/**`` (its URDF, model errors) written into it, so that
+    it sees exactly the parameters it saw (a relative file is written absolute when the
+    output is in another folder).
+
+    Raises
+    ------
+    FtcParameterError
+        An unknown ``plant``.
+    """
+    if plant not in PLANT_MODES:
+        raise FtcParameterError("--plant", f"expected one of {', '.join(PLANT_MODES)}, got "
+                                           f"{plant!r}")
     P = ident.params
     joint = {"viscous_friction": _per_joint(P.viscous_friction),
              "coulomb_friction": _per_joint(P.coulomb_friction),
              "armature": _per_joint(P.armature),
              "torque_offset": _per_joint(P.torque_offset)}
+    doc_in = ident.setup.doc
+    keep = plant == "keep"
     out: dict[str, Any] = {}
     shared_key = "/**"
-    for key, value in ident.setup.doc.items():
-        name = key[4:] if key.startswith("/**/") else key.lstrip("/") if key != "/**" else key
+    plant_key = None
+    for key, value in doc_in.items():
+        name = _node_name(key)
         if name == "/**":
             shared_key = key
+        if name == "plant_simulator":
+            plant_key = key
+            if keep:
+                out[key] = copy.deepcopy(value)
+                continue
         section = dict(value or {})
         params = dict(section.get("ros__parameters", {}) or {})
-        for k in ("urdf_path", "robot_description"):
+        drop = ["urdf_path", "robot_description"] + (["mjcf_path"] if name == "plant_simulator"
+                                                     else [])
+        for k in drop:
             params.pop(k, None)
         for prefix in ("model", "nominal_model"):
             sub = params.get(prefix)
             if isinstance(sub, dict):
-                sub = {k: v for k, v in sub.items() if k not in _MODEL_KEYS}
+                sub = {k: v for k, v in sub.items() if k not in _MODEL_KEYS
+                       and not (keep and name == "/**" and prefix == "model")}
                 if sub:
                     params[prefix] = sub
                 else:
                     params.pop(prefix)
             for k in list(params):
-                if k.startswith(prefix + ".") and k.split(".")[1] in _MODEL_KEYS:
+                if k.startswith(prefix + ".") and (k.split(".")[1] in _MODEL_KEYS or (
+                        keep and name == "/**" and prefix == "model")):
                     params.pop(k)
         out[key] = {"ros__parameters": params}
     shared = out.setdefault(shared_key, {"ros__parameters": {}})["ros__parameters"]
     shared["urdf_path"] = urdf_name
     shared["joints"] = list(ident.setup.joints)
     shared["gravity"] = [float(g) for g in ident.setup.params["gravity"]]
-    shared["model"] = {k: list(v) for k, v in joint.items()}       # no YAML anchors: ROS's
+    if not keep:
+        shared["model"] = {k: list(v) for k, v in joint.items()}    # no YAML anchors: ROS's
     shared["nominal_model"] = {k: list(v) for k, v in joint.items()}   # parser takes none
+    if keep:
+        _keep_plant(out, shared_key, plant_key, ident.setup, out_dir)
     # /** first, as a reader expects it
     return {shared_key: out.pop(shared_key), **out}
+
+
+def _keep_plant(out: dict[str, Any], shared_key: str, plant_key: str | None, setup: Setup,
+                out_dir: Path | None) -> None:
+    """``--plant keep``: write into the plant's section every key of its table that the
+    output's ``/**`` sets (or the input's set) and its own section does not, at the value
+    the input gave it (its default if none), so that ``/**`` changes nothing of the plant."""
+    table = {sp.name: sp for sp in S.TABLES["plant_simulator"]}
+    shared_in = {k: v for k, v in S.node_section(setup.doc, "/**", setup.path).items()
+                 if k in table} if "/**" in setup.doc else {}
+    shared_out = {k: v for k, v in S.flatten(out[shared_key]["ros__parameters"]).items()
+                  if k in table}
+    own = S.node_section(setup.doc, plant_key, setup.path) if plant_key else {}
+    src_dir = setup.path.resolve().parent
+    dst_dir = src_dir if out_dir is None else Path(out_dir)
+    add: dict[str, Any] = {}
+    for name in sorted(set(shared_in) | set(shared_out)):
+        if name in own:
+            continue
+        value = shared_in[name] if name in shared_in else table[name].default
+        if name in shared_out and shared_out[name] == value:
+            continue
+        add[name] = _moved_path(value, src_dir, dst_dir) if name in _PATH_KEYS else value
+    moved = {k: _moved_path(v, src_dir, dst_dir) for k, v in own.items()
+             if k in _PATH_KEYS and _moved_path(v, src_dir, dst_dir) != v}
+    if not add and not moved and plant_key is None:
+        return
+    key = plant_key or "plant_simulator"
+    section = out.setdefault(key, {"ros__parameters": {}})
+    if section is None or section.get("ros__parameters") is None:
+        section = out[key] = {"ros__parameters": {}}
+    params = section["ros__parameters"]
+    for name, value in {**add, **moved}.items():
+        d = params
+        *head, last = name.split(".")
+        for h in head:
+            d = d.setdefault(h, {})
+        d[last] = value
 
 
 def summary_lines(ident: Identified) -> list[str]:
@@ -430,6 +551,7 @@ def summary_lines(ident: Identified) -> list[str]:
         f"({ident.log.skipped} skipped by the time base, {m.rows_dropped} with a non-finite "
         f"value), {m.n_samples} filtered samples fitted",
         f"filter: {m.describe()}",
+        *([f"filter choice: {ident.cutoff_choice.describe()}"] if ident.cutoff_choice else []),
         f"base parameters: {ident.base.rank} of {len(ident.base.names)} (QR with column "
         f"pivoting); condition number of the log's base regressor {ex.condition:.3g} "
         f"(columns scaled to unit norm)",
@@ -462,10 +584,12 @@ def spec_of(params_file: str | Path) -> dict[str, Any]:
     return dict(json.loads(m.group(1))) if m else {}
 
 
-def write_identified(output: str | Path, ident: Identified, *, overwrite: bool = False
-                     ) -> tuple[Path, Path]:
+def write_identified(output: str | Path, ident: Identified, *, overwrite: bool = False,
+                     plant: str = "identified") -> tuple[Path, Path]:
     """Write IDENTIFIED.yaml and IDENTIFIED.urdf beside it (atomically; the yaml is loaded
     back as the velocity_observer would, and the URDF's model checked against the fit).
+    ``plant``: ``identified`` (the plant becomes the identified model) or ``keep`` (the
+    input's plant, unchanged; :func:`identified_document`).
 
     Raises
     ------
@@ -482,8 +606,11 @@ def write_identified(output: str | Path, ident: Identified, *, overwrite: bool =
     out.parent.mkdir(parents=True, exist_ok=True)
     note = f"the inertials identified by ftc identify on {ident.log.source.name}"
     urdf_text_ = identified_urdf(ident.setup, ident.params, note)
-    doc = identified_document(ident, urdf.name)
+    doc = identified_document(ident, urdf.name, plant, out.parent)
     header = "".join(f"# {line}\n" for line in summary_lines(ident))
+    header += ("# plant: the input's plant_simulator section, unchanged (--plant keep); only what "
+               "the controller and the observer believe is identified\n" if plant == "keep" else
+               "# plant: the identified model (--plant identified)\n")
     header += f"# {_TAG}: {_spec_record(ident)}\n"
     text = header + yaml.safe_dump(doc, sort_keys=False, default_flow_style=None, width=100,
                                    allow_unicode=True)
@@ -491,7 +618,9 @@ def write_identified(output: str | Path, ident: Identified, *, overwrite: bool =
     try:
         (tmp_dir / urdf.name).write_text(urdf_text_)
         (tmp_dir / out.name).write_text(text)
-        check = load_setup(tmp_dir / out.name)          # every node's loader takes it
+        # every node's loader takes it; with keep, the section read is the observer's
+        check = load_setup(tmp_dir / out.name,
+                           section="velocity_observer" if plant == "keep" else None)
         got = ID.urdf_parameters(check.model)
         ref = ident.params.vector()
         err = np.max(np.abs(got.vector() - ref) / (np.abs(ref) + 1e-6))

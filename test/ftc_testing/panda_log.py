@@ -158,3 +158,94 @@ def host_panda_log(seed: int, duration: float = 20.0, *, model=None,  # noqa: AN
     taum = tau + rng.normal(0.0, tau_noise, tau.shape)
     rows = host_log(t, rng)
     return HostPandaLog(rows.stamp, qm[rows.tick], taum[rows.tick], v[rows.tick], rows.tick)
+
+
+@dataclass(frozen=True)
+class MadeLog:
+    """A log of a robot that differs from its URDF, as a driver would write it (R rows),
+    and the truth beside it.
+
+    Attributes
+    ----------
+    stamp : ndarray, shape (R,)
+        The log's stamps [s] (exact ticks, or host stamps with jitter and repeated rows).
+    q, tau : ndarray, shape (R, n)
+        Measured positions (quantized, noisy) and torques (noisy).
+    joints : tuple of str
+    truth, nominal : UrdfModel
+        The true robot and the URDF's (the prior).
+    q_true, v_true, a_true, tau_true : ndarray, shape (N, n)
+        The true motion and torque on every tick.
+    """
+
+    stamp: np.ndarray
+    q: np.ndarray
+    tau: np.ndarray
+    joints: tuple[str, ...]
+    truth: object
+    nominal: object
+    q_true: np.ndarray
+    v_true: np.ndarray
+    a_true: np.ndarray
+    tau_true: np.ndarray
+
+
+def fourier(t: np.ndarray, lower: np.ndarray, upper: np.ndarray, *, base_hz: float,
+            harmonics: int = 5, seed: int = 0, vmax: float = 1.5
+            ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """A Fourier excitation of ``harmonics`` multiples of ``base_hz`` per joint (top
+    frequency ``harmonics x base_hz``), inside 35 % of each range's half-width and below
+    ``vmax`` rad/s: q, q̇, q̈ of shape (N, n)."""
+    rng = np.random.default_rng(seed)
+    w0 = 2 * np.pi * base_hz
+    k = np.arange(1, harmonics + 1)
+    mid = 0.5 * (lower + upper)
+    half = 0.5 * (upper - lower)
+    n = lower.size
+    q, v, a = (np.empty((t.size, n)) for _ in range(3))
+    s, c = np.sin(np.outer(t, k * w0)), np.cos(np.outer(t, k * w0))
+    for j in range(n):
+        ca, cb = rng.normal(size=harmonics) / k, rng.normal(size=harmonics) / k
+        pos = s @ ca + c @ cb
+        vel = (c @ (ca * k * w0)) - (s @ (cb * k * w0))
+        acc = -(s @ (ca * (k * w0) ** 2)) - (c @ (cb * (k * w0) ** 2))
+        gain = min(0.35 * half[j] / np.max(np.abs(pos)), vmax / np.max(np.abs(vel)))
+        q[:, j], v[:, j], a[:, j] = mid[j] + gain * pos, gain * vel, gain * acc
+    return q, v, a
+
+
+def made_log(*, rate: float = 1000.0, duration: float = 20.0,
+             joints: tuple[str, ...] = ("panda_joint2", "panda_joint4", "panda_joint6"),
+             base_hz: float = 0.1, harmonics: int = 5, jitter: bool = False,
+             repeat: float = 0.0, counts_per_rev: int = 2 ** 18, q_noise: float = 2e-5,
+             tau_noise: float = 0.05, seed: int = 0) -> MadeLog:
+    """A Panda of ``joints`` (the others locked), true model :func:`true_model`'s changes
+    (inertials, tool, friction, armature, offsets of those joints), on :func:`fourier`,
+    sampled on a tick of ``rate``; positions through an encoder of ``counts_per_rev`` with
+    noise ``q_noise`` rad, torques with noise ``tau_noise`` N·m. ``jitter``: stamped by a
+    host (ftc_testing.host_stamps: delays 0.05-3 ms, 5 % of the ticks lost, ``repeat`` of
+    the rows written twice under a new stamp); else the exact ticks."""
+    from ftc_testing.host_stamps import host_log
+
+    idx = [JOINTS.index(j) for j in joints]
+    z = (0.0,) * len(joints)
+    pick = lambda x: tuple(x[i] for i in idx)  # noqa: E731
+    truth = build_urdf_model(urdf_text(), "panda (true)", joints, ModelChanges(
+        links=LINKS, mass_scale=MASS_SCALE, inertia_scale=INERTIA_SCALE,
+        payload_link="panda_hand", payload=TOOL, viscous_friction=pick(VISCOUS),
+        coulomb_friction=pick(COULOMB), armature=pick(ARMATURE), torque_offset=pick(OFFSET)))
+    nominal = build_urdf_model(urdf_text(), "panda.urdf", joints,
+                               ModelChanges(viscous_friction=z, coulomb_friction=z))
+    t = np.arange(int(duration * rate)) / rate
+    q, v, a = fourier(t, nominal.lower, nominal.upper, base_hz=base_hz, harmonics=harmonics,
+                      seed=seed)
+    tau = np.array([truth.inverse(q[k], v[k], a[k]) for k in range(t.size)])
+    rng = np.random.default_rng(seed + 1)
+    quantum = 2 * np.pi / counts_per_rev
+    qm = np.round((q + rng.normal(0.0, q_noise, q.shape)) / quantum) * quantum
+    taum = tau + rng.normal(0.0, tau_noise, tau.shape)
+    if jitter:
+        rows = host_log(t, rng, repeat=repeat)
+        return MadeLog(rows.stamp, qm[rows.tick], taum[rows.tick], joints, truth, nominal,
+                       q, v, a, tau)
+    return MadeLog(t, qm, taum, joints, truth, nominal, q, v, a, tau)

@@ -59,7 +59,8 @@ __all__ = ["INERTIAL_NAMES", "JOINT_TERMS", "FilterSpec", "Motion", "BaseParamet
            "joint_columns", "full_regressor", "base_parameters", "excitation", "fit",
            "predict", "rms_by_joint", "urdf_parameters", "inertials_of", "consistency",
            "pseudo_inertia", "log_cholesky", "from_log_cholesky", "parameter_names",
-           "auto_cutoff", "moving_rows", "pooled_rms", "body_links", "merged_links"]
+           "auto_cutoff", "moving_rows", "pooled_rms", "body_links", "merged_links",
+           "CutoffChoice", "cutoff_candidates", "choose_cutoff"]
 
 #: The 10 inertial parameters of a body, in Pinocchio's order (about the joint origin).
 INERTIAL_NAMES = ("m", "mx", "my", "mz", "ixx", "ixy", "iyy", "ixz", "iyz", "izz")
@@ -242,10 +243,72 @@ def prepare_motion(t: Any, q: Any, tau: Any, v: Any = None,
     FtcInputError
         Wrong shapes, or no run long enough to filter.
     """
-    from scipy.interpolate import CubicSpline
-    from scipy.signal import butter, sosfiltfilt
+    from scipy.signal import butter
 
     spec = FilterSpec() if spec is None else spec
+    pcs = _pieces(t, q, tau, v, reset, spec.rate_hz)
+    rate, n = pcs.rate, pcs.n
+    nyq = 0.5 * rate
+    if not spec.cutoff_hz:
+        from dataclasses import replace
+        spec = replace(spec, cutoff_hz=float(f"{auto_cutoff(pcs.t_all, pcs.q_all):.2g}"))
+    _check_cutoff(spec.cutoff_hz, rate)
+    fit_rate = spec.fit_rate_hz or min(rate, 5.0 * spec.cutoff_hz)
+    keep_every = max(1, int(round(rate / fit_rate)))
+    sos = butter(spec.order, spec.cutoff_hz / nyq, output="sos")
+    edge = _edge(spec.cutoff_hz, rate)
+    out: dict[str, list[np.ndarray]] = {k: [] for k in ("t", "q", "v", "a", "tau", "sg",
+                                                        "run")}
+    runs_dropped = pcs.tiny
+    for r, tu in enumerate(pcs.tu):
+        if pcs.span[r] * rate < 2 * edge + 8:
+            runs_dropped += 1
+            continue
+        qf, vf, af, tauf, sg = _filter_piece(pcs, r, sos, spec.velocity_zero)
+        sel = slice(edge, tu.size - edge, keep_every)
+        for k, arr in (("t", tu), ("q", qf), ("v", vf), ("a", af), ("tau", tauf), ("sg", sg)):
+            out[k].append(arr[sel])
+        out["run"].append(np.full(tu[sel].size, pcs.run[r]))
+    if not out["t"]:
+        raise FtcInputError(f"no piece of the log is long enough to filter at "
+                            f"{spec.cutoff_hz:g} Hz (each needs more than "
+                            f"{(2 * edge + 8) / rate:.3g} s without a gap)")
+    cat = {k: np.concatenate(vals) for k, vals in out.items()}
+    vel = cat["v"]
+    vel = np.where(np.abs(vel) < spec.velocity_zero, 0.0, vel)
+    return Motion(cat["t"], cat["q"].reshape(-1, n), vel.reshape(-1, n),
+                  cat["a"].reshape(-1, n), cat["tau"].reshape(-1, n),
+                  cat["sg"].reshape(-1, n),
+                  cat["run"].astype(np.int64), pcs.rows_in, pcs.dropped, runs_dropped,
+                  float(rate), float(rate / keep_every), spec,
+                  "velocities" if pcs.v is not None else "positions")
+
+
+@dataclass(frozen=True, eq=False)
+class _Pieces:
+    """A log's usable rows cut into pieces (between gaps, steps back and resets), each
+    interpolated onto the uniform grid (cubic spline), not yet filtered."""
+
+    rate: float
+    n: int
+    tu: list[np.ndarray]
+    q: list[np.ndarray]
+    tau: list[np.ndarray]
+    v: list[np.ndarray] | None
+    span: list[float]          # (last - first instant) of each piece's rows (s)
+    run: list[int]             # each piece's index among all pieces (tiny ones included)
+    tiny: int                  # pieces of fewer than 4 rows (not interpolated)
+    rows_in: int
+    dropped: int
+    t_all: np.ndarray
+    q_all: np.ndarray
+
+
+def _pieces(t: Any, q: Any, tau: Any, v: Any, reset: Any, rate_hz: float) -> _Pieces:
+    """The rows with finite values, cut into pieces and put on the uniform grid of
+    ``rate_hz`` (0: 1 / the median step). Raises FtcInputError on wrong shapes."""
+    from scipy.interpolate import CubicSpline
+
     tv = np.asarray(t, dtype=float).reshape(-1)
     qv = np.asarray(q, dtype=float)
     tq = np.asarray(tau, dtype=float)
@@ -270,66 +333,67 @@ def prepare_motion(t: Any, q: Any, tau: Any, v: Any = None,
         rs[1:] = cr[kept_idx[1:]] > cr[kept_idx[:-1]]
     tv, qv, tq = tv[ok], qv[ok], tq[ok]
     vv = None if vv is None else vv[ok]
-    n = qv.shape[1]
     steps = np.diff(tv)
     steps = steps[steps > 0]
     if not steps.size:
         raise FtcInputError(f"{rows_in} rows, {dropped} of them with a non-finite value: "
                             "fewer than two usable samples")
-    rate = spec.rate_hz or 1.0 / float(np.median(steps))
-    nyq = 0.5 * rate
-    if not spec.cutoff_hz:
-        from dataclasses import replace
-        spec = replace(spec, cutoff_hz=float(f"{auto_cutoff(tv, qv):.2g}"))
-    if spec.cutoff_hz >= 0.8 * nyq:
-        raise FtcParameterError("cutoff_hz", f"the cutoff {spec.cutoff_hz:g} Hz must stay "
-                                             f"below 0.8 x the Nyquist frequency of the "
-                                             f"{rate:.4g} Hz samples ({0.8 * nyq:.4g} Hz)")
-    fit_rate = spec.fit_rate_hz or min(rate, 5.0 * spec.cutoff_hz)
-    keep_every = max(1, int(round(rate / fit_rate)))
-    sos = butter(spec.order, spec.cutoff_hz / nyq, output="sos")
-    edge = int(math.ceil(3.0 * rate / spec.cutoff_hz))   # transient of the two passes
-    out: dict[str, list[np.ndarray]] = {k: [] for k in ("t", "q", "v", "a", "tau", "sg",
-                                                        "run")}
-    runs_dropped = 0
-    pieces = []
+    rate = rate_hz or 1.0 / float(np.median(steps))
+    bounds = []
     for i0, i1 in _runs(tv):
         starts = [i0, *(np.flatnonzero(rs[i0 + 1:i1]) + i0 + 1).tolist(), i1]
-        pieces += [(starts[k], starts[k + 1]) for k in range(len(starts) - 1)]
-    for r, (i0, i1) in enumerate(pieces):
+        bounds += [(starts[k], starts[k + 1]) for k in range(len(starts) - 1)]
+    tus: list[np.ndarray] = []
+    qs: list[np.ndarray] = []
+    taus: list[np.ndarray] = []
+    vs: list[np.ndarray] = []
+    span: list[float] = []
+    run: list[int] = []
+    tiny = 0
+    for r, (i0, i1) in enumerate(bounds):
         tr = tv[i0:i1]
-        if tr.size < 4 or (tr[-1] - tr[0]) * rate < 2 * edge + 8:
-            runs_dropped += 1
+        if tr.size < 4:
+            tiny += 1
             continue
         tu = tr[0] + np.arange(int(math.floor((tr[-1] - tr[0]) * rate)) + 1) / rate
-        qu = CubicSpline(tr, qv[i0:i1], axis=0)(tu)
-        tauu = CubicSpline(tr, tq[i0:i1], axis=0)(tu)
-        qf = sosfiltfilt(sos, qu, axis=0)
-        tauf = sosfiltfilt(sos, tauu, axis=0)
+        tus.append(tu)
+        qs.append(CubicSpline(tr, qv[i0:i1], axis=0)(tu))
+        taus.append(CubicSpline(tr, tq[i0:i1], axis=0)(tu))
         if vv is not None:
-            vf = sosfiltfilt(sos, CubicSpline(tr, vv[i0:i1], axis=0)(tu), axis=0)
-        else:
-            vf = np.gradient(qf, 1.0 / rate, axis=0)
-        af = np.gradient(vf, 1.0 / rate, axis=0)
-        sg = sosfiltfilt(sos, np.where(np.abs(vf) < spec.velocity_zero, 0.0, np.sign(vf)),
-                         axis=0)
-        sel = slice(edge, tu.size - edge, keep_every)
-        for k, arr in (("t", tu), ("q", qf), ("v", vf), ("a", af), ("tau", tauf), ("sg", sg)):
-            out[k].append(arr[sel])
-        out["run"].append(np.full(tu[sel].size, r))
-    if not out["t"]:
-        raise FtcInputError(f"no piece of the log is long enough to filter at "
-                            f"{spec.cutoff_hz:g} Hz (each needs more than "
-                            f"{(2 * edge + 8) / rate:.3g} s without a gap)")
-    cat = {k: np.concatenate(vals) for k, vals in out.items()}
-    vel = cat["v"]
-    vel = np.where(np.abs(vel) < spec.velocity_zero, 0.0, vel)
-    return Motion(cat["t"], cat["q"].reshape(-1, n), vel.reshape(-1, n),
-                  cat["a"].reshape(-1, n), cat["tau"].reshape(-1, n),
-                  cat["sg"].reshape(-1, n),
-                  cat["run"].astype(np.int64), rows_in, dropped, runs_dropped, float(rate),
-                  float(rate / keep_every), spec,
-                  "velocities" if vv is not None else "positions")
+            vs.append(CubicSpline(tr, vv[i0:i1], axis=0)(tu))
+        span.append(float(tr[-1] - tr[0]))
+        run.append(r)
+    return _Pieces(float(rate), int(qv.shape[1]), tus, qs, taus, vs if vv is not None else None,
+                   span, run, tiny, rows_in, dropped, tv, qv)
+
+
+def _edge(cutoff_hz: float, rate: float) -> int:
+    """Samples cut at each end of a piece: the transient of the two passes."""
+    return int(math.ceil(3.0 * rate / cutoff_hz))
+
+
+def _check_cutoff(cutoff_hz: float, rate: float) -> None:
+    if cutoff_hz >= 0.4 * rate:
+        raise FtcParameterError("cutoff_hz", f"the cutoff {cutoff_hz:g} Hz must stay "
+                                             f"below 0.8 x the Nyquist frequency of the "
+                                             f"{rate:.4g} Hz samples ({0.4 * rate:.4g} Hz)")
+
+
+def _filter_piece(pcs: _Pieces, r: int, sos: np.ndarray, velocity_zero: float
+                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Piece ``r`` filtered forwards and backwards: q, q̇, q̈, τ and the filtered sgn(q̇)."""
+    from scipy.signal import sosfiltfilt
+
+    dt = 1.0 / pcs.rate
+    qf = sosfiltfilt(sos, pcs.q[r], axis=0)
+    tauf = sosfiltfilt(sos, pcs.tau[r], axis=0)
+    if pcs.v is not None:
+        vf = sosfiltfilt(sos, pcs.v[r], axis=0)
+    else:
+        vf = np.gradient(qf, dt, axis=0)
+    af = np.gradient(vf, dt, axis=0)
+    sg = sosfiltfilt(sos, np.where(np.abs(vf) < velocity_zero, 0.0, np.sign(vf)), axis=0)
+    return qf, vf, af, tauf, sg
 
 
 # --- 2. the regressor --------------------------------------------------------------------------
@@ -816,7 +880,7 @@ def fit(W: np.ndarray, tau: np.ndarray, prior: Parameters, base: BaseParameters,
     rest = float(yw @ yw - z @ z)
     x0 = prior.vector()
     scales = np.concatenate([np.concatenate([_prior_scales(pi) for pi in prior.inertial]),
-                             np.tile(np.sqrt(np.sum(y ** 2, axis=0) / use.sum(axis=0)) + 1e-3, 4)])
+                             _joint_scales(y, use)])
     sw = math.sqrt(prior_weight)
     k = 10 * nb
     free_joint = np.ones(4 * n, bool)
@@ -924,3 +988,296 @@ def rms_by_joint(err: np.ndarray) -> np.ndarray:
 def pooled_rms(err: np.ndarray) -> float:
     """RMS over samples and joints."""
     return float(np.sqrt(np.mean(np.asarray(err) ** 2)))
+
+
+# --- 6. the filter chosen by validation on the log itself ---------------------------------------
+
+@dataclass(frozen=True, eq=False)
+class CutoffChoice:
+    """The cutoff (and the fit rate) chosen by blocked cross-validation on the log.
+
+    Attributes
+    ----------
+    cutoff_hz : float
+        The chosen cutoff (Hz): the candidate of lowest :attr:`score`.
+    fit_rate_hz : float
+        The rate of the samples the fit then sees (Hz): 5 x the cutoff, at most the grid's.
+    candidates : ndarray, shape (C,)
+        The cutoffs tried (Hz), ascending.
+    score : ndarray, shape (C,)
+        Per candidate, the pooled RMS (N·m) of the held-out prediction error: each of
+        ``folds`` time blocks predicted by the parameters fitted at that cutoff on the rest
+        of the log, from the motion filtered at :attr:`prediction_cutoff_hz`, against the
+        measured torque unfiltered (the same target for every candidate).
+    score_by_joint : ndarray, shape (C, n)
+        The same per joint.
+    score_own : ndarray, shape (C,)
+        The same, each candidate predicting from the motion filtered at its own cutoff.
+    prediction_cutoff_hz : float
+        The candidate of lowest :attr:`score_own`: the filter that predicts best.
+    folds : int
+    scored : int
+        Held-out instants scored (the same for every candidate).
+    rate_hz : float
+        The uniform grid's rate (Hz).
+    """
+
+    cutoff_hz: float
+    fit_rate_hz: float
+    candidates: np.ndarray
+    score: np.ndarray
+    score_by_joint: np.ndarray
+    score_own: np.ndarray
+    prediction_cutoff_hz: float
+    folds: int
+    scored: int
+    rate_hz: float
+
+    def describe(self) -> str:
+        """One line for reports."""
+        k = int(np.argmin(self.score))
+        return (f"cutoff {self.cutoff_hz:g} Hz chosen by {self.folds}-fold blocked "
+                f"validation on the log over {self.candidates.size} cutoffs "
+                f"{self.candidates[0]:g}-{self.candidates[-1]:g} Hz (held-out torque RMS "
+                f"{self.score[k]:.4g} N·m, predicted from the motion filtered at "
+                f"{self.prediction_cutoff_hz:g} Hz; fit rate {self.fit_rate_hz:g} Hz)")
+
+
+def cutoff_candidates(rate: float, longest_s: float, *, step: float = 2 ** 0.5
+                      ) -> np.ndarray:
+    """The cutoffs :func:`choose_cutoff` tries first (Hz): a geometric grid of ratio
+    ``step`` (2 significant digits) from max(0.5 Hz, 15 / the longest piece's duration:
+    the filter's transient, 3 / cutoff at each end, takes at most 40 % of it) to 0.25 x
+    the sample rate."""
+    lo = max(0.5, 15.0 / max(longest_s, 1e-9))
+    hi = 0.25 * rate
+    if not lo < hi:
+        raise FtcInputError(f"the longest piece of the log lasts {longest_s:.3g} s at "
+                            f"{rate:.4g} Hz: too short to choose a filter (a cutoff needs "
+                            f"15 / duration = {lo:.3g} Hz < 0.25 x the rate = {hi:.3g} Hz)")
+    k = int(math.floor(math.log(hi / lo) / math.log(step))) + 1
+    out = sorted({float(f"{lo * step ** i:.2g}") for i in range(k)})
+    return np.array([c for c in out if lo * 0.999 <= c <= hi])
+
+
+def _joint_scales(y: np.ndarray, use: np.ndarray) -> np.ndarray:
+    """The prior's scale of the 4 n joint terms: each joint's RMS torque (N·m)."""
+    return np.tile(np.sqrt(np.sum(y ** 2, axis=0) / np.maximum(use.sum(axis=0), 1)) + 1e-3, 4)
+
+
+def choose_cutoff(model: Any, base: BaseParameters, prior: Parameters, t: Any, q: Any,
+                  tau: Any, v: Any = None, reset: Any = None, spec: FilterSpec | None = None,
+                  *, candidates: Any = None, folds: int = 5, prior_weight: float = 100.0,
+                  with_offset: bool = True, samples: int = 3000,
+                  progress: Any = None) -> CutoffChoice:
+    """The low-pass cutoff whose fit predicts the log's own torques best, by blocked
+    validation.
+
+    For each candidate cutoff the log is filtered as :func:`prepare_motion` does, and the
+    held-out instants (the same for every candidate: inside the lowest candidate's edge
+    transient) are cut into ``folds`` contiguous time blocks. Each block is predicted with
+    the parameters fitted on the rest of the log (less a guard of 1 / cutoff on each side of
+    the block, so that the filter carries none of the block's torque into the fit), and
+    compared with the **measured torque, unfiltered**: the target is the same for every
+    candidate, and its noise, independent of the motion, adds the same constant to every
+    score. The prediction takes the model's own sgn(q̇) (a step at each reversal, as in the
+    unfiltered torque).
+
+    Two curves come of it:
+
+    1. ``score_own``: each candidate predicts from the motion filtered at its own cutoff.
+       Too low a cutoff loses the motion's band, too high a one lets the noise of the
+       differenced positions into q̈. Its best is the filter that predicts best.
+    2. ``score``: every candidate's fitted parameters predict from the motion filtered at
+       that best filter (1.), at every held-out instant: the difference between candidates
+       is then only their parameters. The cutoff of the lowest ``score`` is chosen.
+
+    The candidates are :func:`cutoff_candidates` (ratio √2), then the two midpoints (ratio
+    2^¼) around the best; the fit then sees 5 x the chosen cutoff as its rate (the band the
+    filter kept, with margin). The fits of the folds are :func:`fit`'s weighted least
+    squares with its prior toward ``prior``, without the consistency constraints (its
+    closed-form start, by normal equations: one Gram matrix per candidate and fold).
+
+    Parameters
+    ----------
+    model : UrdfModel
+    base : BaseParameters
+    prior : Parameters
+    t, q, tau, v, reset
+        As :func:`prepare_motion`.
+    spec : FilterSpec, optional
+        Its order, grid rate and ``velocity_zero`` are used; its cutoff is ignored.
+    candidates : array_like, optional
+        Cutoffs to try instead (Hz), no refinement.
+    folds : int
+        Time blocks (>= 2).
+    prior_weight : float
+        λ of :func:`fit`.
+    with_offset : bool
+    samples : int
+        At most this many training instants (and half as many held-out ones for the first
+        curve) per candidate: the decimation is coarser where 5 x the cutoff would give more.
+    progress : callable, optional
+        Called with the fraction done.
+
+    Returns
+    -------
+    CutoffChoice
+
+    Raises
+    ------
+    FtcInputError
+        A log too short to choose (no candidate leaves held-out instants in every block).
+    """
+    from scipy.signal import butter
+
+    if not (isinstance(folds, int) and folds >= 2):
+        raise FtcParameterError("folds", f"expected an integer >= 2, got {folds!r}")
+    spec = FilterSpec() if spec is None else spec
+    pcs = _pieces(t, q, tau, v, reset, spec.rate_hz)
+    rate, n = pcs.rate, pcs.n
+    refine = candidates is None
+    cands = (cutoff_candidates(rate, max(pcs.span, default=0.0)) if refine
+             else np.sort(np.asarray(candidates, dtype=float).reshape(-1)))
+    for c in cands:
+        _check_cutoff(float(c), rate)
+    # the held-out instants: inside the widest transient (the lowest cutoff's), common to all
+    e_max = _edge(float(cands[0]), rate)
+    lens = [tu.size for tu in pcs.tu]
+    inner = sum(max(0, m - 2 * e_max) for m in lens)
+    if inner < 4 * folds:
+        raise FtcInputError(f"the log's pieces are too short to validate a cutoff of "
+                            f"{cands[0]:g} Hz ({2 * e_max / rate:.3g} s of transient each)")
+    offset = np.cumsum([0] + lens[:-1])       # each piece's position in the joined log
+    fine_idx = [np.arange(e_max, m - e_max) for m in lens]
+    fine_pos = np.concatenate([offset[r] + i for r, i in enumerate(fine_idx)])
+    mf = fine_pos.size
+    fine_block = np.minimum((np.arange(mf) * folds) // mf, folds - 1)
+    spans = [(fine_pos[fine_block == k].min(), fine_pos[fine_block == k].max())
+             for k in range(folds)]
+    stride = max(1, int(math.ceil(mf / (0.5 * samples))))
+    coarse = np.zeros(mf, bool)
+    coarse[::stride] = True
+    tau_fine = np.concatenate([pcs.tau[r][i] for r, i in enumerate(fine_idx)])
+    nb = prior.inertial.shape[0]
+    k10 = 10 * nb
+    x0 = prior.vector()
+    p = x0.size
+    free = np.ones(p, bool)
+    if not with_offset:
+        free[k10 + 3 * n:] = False
+    inertial_scales = np.concatenate([_prior_scales(pi) for pi in prior.inertial])
+
+    def filtered(c: float) -> list[tuple[np.ndarray, ...]]:
+        sos = butter(spec.order, c / (0.5 * rate), output="sos")
+        return [_filter_piece(pcs, r, sos, spec.velocity_zero) for r in range(len(lens))]
+
+    def stack(filt: list[tuple[np.ndarray, ...]], sel: list[np.ndarray], held_out: bool
+              ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        qq, vv_, aa, tt, sg = (np.concatenate([filt[r][f][i] for r, i in enumerate(sel)])
+                               .reshape(-1, n) for f in range(5))
+        vv_ = np.where(np.abs(vv_) < spec.velocity_zero, 0.0, vv_)
+        # the fit compares the filtered sign with the filtered torque; the prediction of the
+        # unfiltered torque takes the model's own sgn(q̇), a step at each reversal
+        W = np.concatenate([regressor(model, qq, vv_, aa),
+                            joint_columns(vv_, aa, None if held_out else sg)], axis=2)
+        return W, tt, vv_
+
+    def fold_fits(c: float, filt: list[tuple[np.ndarray, ...]]) -> np.ndarray:
+        """The parameters fitted without each block, shape (folds, p)."""
+        edge = _edge(c, rate)
+        keep = max(1, int(round(rate / min(rate, 5.0 * c))))
+        tr_idx = [np.arange(edge, m - edge, keep) if m > 2 * edge + 8 else np.arange(0)
+                  for m in lens]
+        total = sum(i.size for i in tr_idx)
+        if total > samples:
+            thin = int(math.ceil(total / samples))
+            tr_idx = [i[::thin] for i in tr_idx]
+        pos_t = np.concatenate([offset[r] + i for r, i in enumerate(tr_idx)])
+        Wt, yt, vt = stack(filt, tr_idx, False)
+        use = vt != 0.0
+        Wt = Wt * use[:, :, None]
+        yt = yt * use
+        Wb = Wt[:, :, base.independent].reshape(-1, base.rank)
+        beta, *_ = np.linalg.lstsq(Wb, yt.reshape(-1), rcond=None)
+        res = yt - (Wb @ beta).reshape(yt.shape)
+        sig = np.sqrt(np.sum(res ** 2, axis=0) / np.maximum(use.sum(axis=0), 1))
+        sig = np.maximum(sig, 1e-6 * max(1.0, float(np.sqrt(np.mean(yt ** 2)))))
+        Ww = Wt / sig[None, :, None]
+        yw = yt / sig[None, :]
+        scales = np.concatenate([inertial_scales, _joint_scales(yt, use)])
+        D = prior_weight / scales ** 2
+
+        def gram(i0: int, i1: int) -> tuple[np.ndarray, np.ndarray]:
+            A = Ww[i0:i1].reshape(-1, p)
+            return A.T @ A, A.T @ yw[i0:i1].reshape(-1)
+
+        G_all, b_all = gram(0, pos_t.size)
+        g = int(math.ceil(rate / c))
+        xs = np.empty((folds, p))
+        for k in range(folds):
+            # pos_t ascends: the block and its guards are one slice of the training rows
+            Gk, bk = gram(int(np.searchsorted(pos_t, spans[k][0] - g)),
+                          int(np.searchsorted(pos_t, spans[k][1] + g, side="right")))
+            G = G_all - Gk + np.diag(D)
+            b = b_all - bk + D * x0
+            x = x0.copy()
+            rhs = b[free] - G[np.ix_(free, ~free)] @ x0[~free]
+            try:
+                x[free] = np.linalg.solve(G[np.ix_(free, free)], rhs)
+            except np.linalg.LinAlgError:        # no prior: the null space is left open
+                x[free] = np.linalg.lstsq(G[np.ix_(free, free)], rhs, rcond=None)[0]
+            xs[k] = x
+        return xs
+
+    def held_out_rms(W: np.ndarray, target: np.ndarray, block: np.ndarray,
+                     xs: np.ndarray) -> np.ndarray:
+        err = np.empty_like(target)
+        for k in range(folds):
+            sel = block == k
+            err[sel] = target[sel] - W[sel] @ xs[k]
+        return np.sqrt(np.mean(err ** 2, axis=0))
+
+    coarse_sel = [i[coarse[o:o + i.size]] for i, o in
+                  zip(fine_idx, np.cumsum([0] + [i.size for i in fine_idx[:-1]]))]
+    fits: dict[float, np.ndarray] = {}
+    own: dict[float, np.ndarray] = {}
+
+    def evaluate(c: float) -> None:
+        filt = filtered(c)
+        xs = fold_fits(c, filt)
+        Ws = stack(filt, coarse_sel, True)[0]
+        fits[c] = xs
+        own[c] = held_out_rms(Ws, tau_fine[coarse], fine_block[coarse], xs)
+
+    steps = len(cands) + (3 if refine else 1)
+    for i, c in enumerate(cands):
+        evaluate(float(c))
+        if progress is not None:
+            progress((i + 1) / steps)
+    pooled = {c: float(np.sqrt(np.mean(r ** 2))) for c, r in own.items()}
+    c_pred = min(pooled, key=lambda c: pooled[c])
+    Wp = stack(filtered(c_pred), fine_idx, True)[0]
+    common: dict[float, np.ndarray] = {
+        c: held_out_rms(Wp, tau_fine, fine_block, xs) for c, xs in fits.items()}
+    if progress is not None:
+        progress((len(cands) + 1) / steps)
+    if refine:
+        keys = sorted(common)
+        sc = [float(np.sqrt(np.mean(common[c] ** 2))) for c in keys]
+        b = int(np.argmin(sc))
+        for j in (b - 1, b + 1):
+            if 0 <= j < len(keys):
+                mid = float(f"{math.sqrt(keys[b] * keys[j]):.2g}")
+                if mid not in fits:
+                    evaluate(mid)
+                    common[mid] = held_out_rms(Wp, tau_fine, fine_block, fits[mid])
+        if progress is not None:
+            progress(1.0)
+    keys = sorted(common)
+    by_joint = np.array([common[c] for c in keys])
+    score = np.sqrt(np.mean(by_joint ** 2, axis=1))
+    score_own = np.array([np.sqrt(np.mean(own[c] ** 2)) for c in keys])
+    best = float(keys[int(np.argmin(score))])
+    return CutoffChoice(best, float(min(rate, 5.0 * best)), np.array(keys), score, by_joint,
+                        score_own, float(c_pred), folds, int(mf), float(rate))
