@@ -15,6 +15,7 @@ from ftc_control.cli.main import main
 from ftc_control.core.dynamics import identification as ID
 from ftc_control.core.simulation.scenario import config_dir
 from ftc_control.offline_observation import CsvColumns
+from ftc_control.errors import FtcParameterError
 from ftc_control.offline_observation import identify as IF
 
 UR = "ur10e-mamedov2020"
@@ -213,3 +214,94 @@ def test_a_bag_with_efforts_and_one_without(tmp_path, capsys) -> None:  # noqa: 
                       str(config_dir() / "panda_observer.yaml"), "-o",
                       str(tmp_path / "x.yaml"), "--quiet"], capsys)
     assert "no joint torques" in err and "effort" in err
+
+
+# --- --plant keep | identified -----------------------------------------------------------------
+
+def _scenario_input(tmp_path: Path) -> Path:
+    """config/panda_trajectory.yaml in a folder of its own: a shared URDF under /**, the
+    nominal friction under /**, the plant's model errors (payload, friction) in its section."""
+    src = tmp_path / "in"
+    src.mkdir()
+    path = src / "scenario.yaml"
+    path.write_text((config_dir() / "panda_trajectory.yaml").read_text())
+    return path
+
+
+def test_plant_keep_leaves_the_plant_and_identifies_what_the_controller_believes(tmp_path) -> None:  # noqa: ANN001
+    """--plant keep: the written file parses (load_scenario); the plant's parameters (its
+    URDF from the input's /**, its payload and friction) are the input's, its section the
+    input's own keys unchanged; the controller's and the observer's model is the identified
+    one: the model --plant identified gives every node, the plant included."""
+    from ftc_control.core.simulation import scenario as S
+    from ftc_testing import panda_log as PL
+
+    params = _scenario_input(tmp_path)
+    bag = _bag(tmp_path / "bag", PL.panda_log(8.0), True)
+    outs = {}
+    for mode in ("keep", "identified"):
+        outs[mode] = tmp_path / "out" / f"{mode}.yaml"
+        assert main(["identify", str(bag), "--params", str(params), "-o", str(outs[mode]),
+                     "--plant", mode, "--cutoff", "3", "--quiet", "--no-figure"]) == 0
+    before = S.load_scenario(params).params
+    keep = S.load_scenario(outs["keep"]).params
+    ident = S.load_scenario(outs["identified"]).params
+    assert keep["plant_simulator"] == before["plant_simulator"]
+    doc_in = yaml.safe_load(params.read_text())
+    own_in = doc_in["plant_simulator"]["ros__parameters"]
+    own_out = yaml.safe_load(outs["keep"].read_text())["plant_simulator"]["ros__parameters"]
+    assert {k: own_out[k] for k in own_in} == own_in
+    assert set(own_out) - set(own_in) == {"urdf_path"}        # the shared one, made its own
+    assert own_out["urdf_path"] == doc_in["/**"]["ros__parameters"]["urdf_path"]
+    identified = ID.urdf_parameters(S.model_of(ident["plant_simulator"], "model")).vector()
+    for node in ("ftc_controller", "velocity_observer"):
+        assert keep[node]["urdf_path"].endswith("keep.urdf")
+        got = ID.urdf_parameters(S.model_of(keep[node], "nominal_model")).vector()
+        np.testing.assert_allclose(got, identified, rtol=1e-6, atol=1e-9)
+        np.testing.assert_allclose(
+            ID.urdf_parameters(S.model_of(ident[node], "nominal_model")).vector(), identified,
+            rtol=1e-6, atol=1e-9)
+    plant = ID.urdf_parameters(S.model_of(keep["plant_simulator"], "model")).vector()
+    assert not np.allclose(plant, identified, rtol=1e-3)
+    assert "--plant keep" in outs["keep"].read_text().split("/**")[0]
+
+
+def test_plant_keep_copies_keys_this_version_does_not_know(tmp_path) -> None:  # noqa: ANN001
+    """The plant keys of another branch (engine, mjcf_path, command_topic) are copied as they
+    are with keep (a relative mjcf_path made absolute when the output is in another folder),
+    and --plant identified drops mjcf_path (the plant is the identified URDF)."""
+    from types import SimpleNamespace
+
+    src = tmp_path / "in"
+    src.mkdir()
+    (src / "arm.xml").write_text("<mujoco/>")
+    doc = yaml.safe_load((config_dir() / "panda_trajectory.yaml").read_text())
+    plant = doc["plant_simulator"]["ros__parameters"]
+    plant.update({"engine": "mujoco", "mjcf_path": "arm.xml",
+                  "command_topic": "/effort_controller/commands"})
+    params = src / "scenario.yaml"
+    params.write_text(yaml.safe_dump(doc, sort_keys=False))
+    setup = IF.load_setup(params)
+    ident = SimpleNamespace(setup=setup, params=ID.urdf_parameters(setup.model))
+    same = IF.identified_document(ident, "x.urdf", "keep", src)["plant_simulator"]
+    assert same["ros__parameters"] == {**plant, "urdf_path": doc["/**"]["ros__parameters"][
+        "urdf_path"]}
+    moved = IF.identified_document(ident, "x.urdf", "keep", tmp_path)["plant_simulator"]
+    assert moved["ros__parameters"]["mjcf_path"] == str((src / "arm.xml").resolve())
+    assert moved["ros__parameters"]["engine"] == "mujoco"
+    dropped = IF.identified_document(ident, "x.urdf", "identified", src)
+    assert "mjcf_path" not in dropped["plant_simulator"]["ros__parameters"]
+    assert dropped["plant_simulator"]["ros__parameters"]["engine"] == "mujoco"
+    assert dropped["/**"]["ros__parameters"]["urdf_path"] == "x.urdf"
+    with pytest.raises(FtcParameterError, match="expected one of identified, keep"):
+        IF.identified_document(ident, "x.urdf", "mujoco", src)
+
+
+@pytest.mark.parametrize("value", ["mujoco", "Keep", ""])
+def test_bad_plant_value_is_refused_with_the_choices(value, tmp_path, capsys) -> None:  # noqa: ANN001
+    with pytest.raises(SystemExit) as exc:
+        main(["identify", "log.csv", "--params", "p.yaml", "-o", str(tmp_path / "o.yaml"),
+              "--plant", value])
+    assert exc.value.code == 2
+    err = capsys.readouterr().err
+    assert f"invalid choice: '{value}'" in err and "'identified', 'keep'" in err

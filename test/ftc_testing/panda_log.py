@@ -249,3 +249,22 @@ def made_log(*, rate: float = 1000.0, duration: float = 20.0,
         return MadeLog(rows.stamp, qm[rows.tick], taum[rows.tick], joints, truth, nominal,
                        q, v, a, tau)
     return MadeLog(t, qm, taum, joints, truth, nominal, q, v, a, tau)
+
+
+#: Logs the cutoff choice of ftc identify must handle (test_identification.py and
+#: bench/eval_identify_cutoff.py): rate, excitation (base frequency of 5 harmonics: 0.1 Hz
+#: tops out at 0.5 Hz, 0.4 Hz at 2 Hz), host stamps with jitter and repeated rows, encoder
+#: counts (default 2^18, with 2e-5 rad of noise).
+CUTOFF_CASES = {
+    "100Hz-slow": dict(rate=100.0, duration=30.0, base_hz=0.1),
+    "100Hz-fast-coarse": dict(rate=100.0, duration=30.0, base_hz=0.4, counts_per_rev=2 ** 14),
+    "250Hz-jitter-repeats-coarse": dict(rate=250.0, duration=20.0, base_hz=0.2, jitter=True,
+                                        repeat=0.1, counts_per_rev=2 ** 14),
+    # the case: 1 kHz, a jittery host clock, repeated rows dropped, motion < 0.5 Hz
+    "1kHz-slow-jitter-repeats": dict(rate=1000.0, duration=12.0, base_hz=0.1, jitter=True,
+                                     repeat=0.05),
+    "1kHz-fast-jitter-repeats": dict(rate=1000.0, duration=12.0, base_hz=0.4, jitter=True,
+                                     repeat=0.05),
+    "1kHz-slow-quantized": dict(rate=1000.0, duration=12.0, base_hz=0.1,
+                                counts_per_rev=2 ** 13, q_noise=0.0),
+}

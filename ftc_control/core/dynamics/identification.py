@@ -1144,12 +1144,13 @@ def choose_cutoff(model: Any, base: BaseParameters, prior: Parameters, t: Any, q
     # the held-out instants: inside the widest transient (the lowest cutoff's), common to all
     e_max = _edge(float(cands[0]), rate)
     lens = [tu.size for tu in pcs.tu]
-    inner = sum(max(0, m - 2 * e_max) for m in lens)
+    inner = sum(m - 2 * e_max for m in lens if m > 2 * e_max + 8)
     if inner < 4 * folds:
         raise FtcInputError(f"the log's pieces are too short to validate a cutoff of "
                             f"{cands[0]:g} Hz ({2 * e_max / rate:.3g} s of transient each)")
     offset = np.cumsum([0] + lens[:-1])       # each piece's position in the joined log
-    fine_idx = [np.arange(e_max, m - e_max) for m in lens]
+    fine_idx = [np.arange(e_max, m - e_max) if m > 2 * e_max + 8 else np.arange(0)
+                for m in lens]
     fine_pos = np.concatenate([offset[r] + i for r, i in enumerate(fine_idx)])
     mf = fine_pos.size
     fine_block = np.minimum((np.arange(mf) * folds) // mf, folds - 1)
@@ -1168,9 +1169,14 @@ def choose_cutoff(model: Any, base: BaseParameters, prior: Parameters, t: Any, q
         free[k10 + 3 * n:] = False
     inertial_scales = np.concatenate([_prior_scales(pi) for pi in prior.inertial])
 
+    empty = np.zeros((0, n))
+
     def filtered(c: float) -> list[tuple[np.ndarray, ...]]:
+        """Every piece filtered at ``c``; those too short for its transient left empty."""
         sos = butter(spec.order, c / (0.5 * rate), output="sos")
-        return [_filter_piece(pcs, r, sos, spec.velocity_zero) for r in range(len(lens))]
+        edge = _edge(c, rate)
+        return [_filter_piece(pcs, r, sos, spec.velocity_zero) if m > 2 * edge + 8
+                else (empty,) * 5 for r, m in enumerate(lens)]
 
     def stack(filt: list[tuple[np.ndarray, ...]], sel: list[np.ndarray], held_out: bool
               ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

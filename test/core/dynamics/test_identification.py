@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from ftc_control.core.dynamics import identification as ID
-from ftc_control.errors import FtcInputError
+from ftc_control.errors import FtcInputError, FtcParameterError
 from ftc_testing import panda_log as PL
 
 
@@ -223,3 +223,82 @@ def test_fit_refuses_rows_of_the_wrong_shape(synthetic, base) -> None:  # noqa: 
     idle[:, 2] = False
     with pytest.raises(FtcInputError, match="never move"):
         ID.fit(W, motion.tau, fit.params, base, rows=idle)
+
+
+# --- the cutoff chosen by validation on the log ------------------------------------------------
+
+CUTOFF_CASES = PL.CUTOFF_CASES
+FIXED = (1.0, 2.0, 4.0, 8.0, 16.0, 32.0, 64.0)
+
+
+def _time_base(log):  # noqa: ANN001, ANN202
+    """The rows as ftc identify sees them: the time base of its params (repeats skipped,
+    the host clock recovered)."""
+    from ftc_control.core.observers import timebase as T
+
+    plan = T.plan(T.TimebaseConfig(repeats="skip", clock="auto"), log.stamp, log.stamp, log.q)
+    keep = plan.action != T.SKIP
+    return plan.t[keep], log.q[keep], log.tau[keep], plan.action[keep] == T.RESET
+
+
+def _identified(log, cutoff, base, prior):  # noqa: ANN001, ANN202
+    t, q, tau, reset = _time_base(log)
+    m = ID.prepare_motion(t, q, tau, spec=ID.FilterSpec(cutoff_hz=cutoff), reset=reset)
+    W = ID.full_regressor(log.nominal, m)
+    return ID.fit(W, m.tau, prior, base, prior_weight=100.0, rows=ID.moving_rows(m),
+                  max_iterations=300).params
+
+
+@pytest.mark.parametrize("case", sorted(CUTOFF_CASES))
+def test_cutoff_chosen_by_the_log_is_within_10_percent_of_the_best_fixed_one(case) -> None:  # noqa: ANN001
+    """Identified at the cutoff the log chooses and at each fixed cutoff of a scan, then
+    validated on another log of the same robot (another excitation, another noise draw):
+    RMS of its measured torque minus the model's torque on its true motion. The choice is
+    within 10 % of the best fixed cutoff's error, and the scan is not flat (a bad cutoff
+    does fail). Against the noise-free truth (no torque noise in the score) the choice is
+    within 1.6 x the best fixed cutoff's error (differences below the torque noise are not
+    visible in any log; docs/identification.md)."""
+    kw = CUTOFF_CASES[case]
+    log = PL.made_log(**kw, seed=3)
+    other = PL.made_log(**{**kw, "jitter": False}, seed=4)
+    model = log.nominal
+    base = ID.base_parameters(model)
+    prior = ID.urdf_parameters(model)
+    sl = slice(None, None, max(1, int(kw["rate"] // 100)))
+    Wv = np.concatenate([ID.regressor(model, other.q_true[sl], other.v_true[sl],
+                                      other.a_true[sl]),
+                         ID.joint_columns(other.v_true[sl], other.a_true[sl])], axis=2)
+    tau_meas = other.tau[sl]                 # noisy, as measured
+    tau_true = other.tau_true[sl]
+
+    def errors(params):  # noqa: ANN001, ANN202
+        pred = Wv @ params.vector()
+        return ID.pooled_rms(tau_meas - pred), ID.pooled_rms(tau_true - pred)
+
+    t, q, tau, reset = _time_base(log)
+    choice = ID.choose_cutoff(model, base, prior, t, q, tau, reset=reset)
+    auto = errors(_identified(log, choice.cutoff_hz, base, prior))
+    scan = {c: errors(_identified(log, c, base, prior)) for c in FIXED if c < 0.25 * kw["rate"]}
+    best = min(e[0] for e in scan.values())
+    best_true = min(e[1] for e in scan.values())
+    report = {c: f"{e[0]:.4g}/{e[1]:.3g}" for c, e in scan.items()}
+    assert auto[0] <= 1.1 * best, (choice.cutoff_hz, auto, report)
+    assert max(e[0] for e in scan.values()) > 1.5 * best, report     # the scan has teeth
+    assert auto[1] <= 1.6 * best_true, (choice.cutoff_hz, auto, report)
+    # the curve: every candidate scored on the same instants, the choice its minimum
+    assert choice.score.shape == choice.candidates.shape == choice.score_own.shape
+    assert choice.score[list(choice.candidates).index(choice.cutoff_hz)] == choice.score.min()
+    assert choice.fit_rate_hz == pytest.approx(min(choice.rate_hz, 5 * choice.cutoff_hz))
+
+
+@pytest.mark.parametrize("kwargs, error, match", [
+    (dict(folds=1), FtcParameterError, "folds"),
+    (dict(candidates=[2.0, 450.0]), FtcParameterError, "below 0.8 x the Nyquist"),
+    (dict(candidates=[0.05]), FtcInputError, "too short to validate"),
+])
+def test_choose_cutoff_refuses_bad_settings(kwargs, error, match) -> None:  # noqa: ANN001
+    log = PL.made_log(rate=1000.0, duration=6.0, joints=("panda_joint2",))
+    base = ID.base_parameters(log.nominal)
+    with pytest.raises(error, match=match):
+        ID.choose_cutoff(log.nominal, base, ID.urdf_parameters(log.nominal), log.stamp, log.q,
+                         log.tau, **kwargs)
