@@ -10,6 +10,7 @@
 #   wrist_2_joint: 3.51 -> 0.548
 #   wrist_3_joint: 3.67 -> 0.357
 #   pooled: 13.6 -> 1.87
+# plant: the identified model (--plant identified)
 # ftc-identify: {"cutoff_hz": 3.1, "order": 4, "velocity_zero": 0.001, "velocities": "velocities", "effort_scale": [10.0, 10.6956, 8.4566, 9.0029, 9.48, 10.1232]}
 /**:
   ros__parameters:

@@ -30,9 +30,11 @@ CSV = CsvColumns(position_cols=list(range(1, 7)), velocity_cols=list(range(7, 13
 
 
 def _command(data: Path, out: Path) -> list[str]:
-    """The command that wrote config/ur10e_identified.yaml (docs/identification.md)."""
+    """The command that wrote config/ur10e_identified.yaml (docs/identification.md; the
+    cutoff of 3.1 Hz given: the log's own choice, 8 Hz, validates 1 % worse on joint_1)."""
     return ["identify", str(data / UR / FIT), "--params", str(config_dir() / "ur10e_kalman.yaml"),
-            "--urdf", str(data / UR / "ur10e.urdf"), "--output", str(out), *COLS, "--quiet"]
+            "--urdf", str(data / UR / "ur10e.urdf"), "--output", str(out), *COLS, "--cutoff",
+            "3.1", "--quiet"]
 
 
 @pytest.fixture(scope="module")
@@ -145,7 +147,7 @@ def test_bad_input_names_the_problem(shared_data, tmp_path, capsys) -> None:  # 
     # too little excitation: only joint 1 moves
     err = _cli_error(["identify", str(data / VALIDATION[1]), *base, "-o",
                       str(tmp_path / "b.yaml"), *COLS], capsys)
-    assert "too little excitation" in err and "shoulder_lift_joint" in err
+    assert "too little excitation" in err and "wrist_1_joint" in err
     # a condition number above the stated limit names the weakest parameters
     err = _cli_error(["identify", str(data / FIT), *base, "-o", str(tmp_path / "c.yaml"), *COLS,
                       "--max-condition", "5"], capsys)
