@@ -91,11 +91,16 @@ def main() -> None:
             t0 = time.perf_counter()
             tl = IF.read_torques(csv, setup, csv=ccols)
             t1 = time.perf_counter()
-            motion = ID.prepare_motion(tl.t, tl.q, tl.tau, tl.v, reset=tl.reset)
+            base = ID.base_parameters(setup.model)
+            tb = time.perf_counter()
+            choice = ID.choose_cutoff(setup.model, base, ID.urdf_parameters(setup.model), tl.t,
+                                      tl.q, tl.tau, tl.v, tl.reset)
+            tc = time.perf_counter()
+            motion = ID.prepare_motion(tl.t, tl.q, tl.tau, tl.v, reset=tl.reset,
+                                       spec=ID.FilterSpec(cutoff_hz=choice.cutoff_hz))
             t2 = time.perf_counter()
             W = ID.full_regressor(setup.model, motion)
             t3 = time.perf_counter()
-            base = ID.base_parameters(setup.model)
             t4 = time.perf_counter()
             rows_ = ID.moving_rows(motion)
             ID.excitation(W * rows_[:, :, None], base)
@@ -106,9 +111,11 @@ def main() -> None:
             t6 = time.perf_counter()
             IF.write_identified(tmp / f"w{r}.yaml", ident, overwrite=True)
             t7 = time.perf_counter()
-            for k, v in (("read CSV + time base", t1 - t0), ("filter + decimate", t2 - t1),
+            for k, v in (("read CSV + time base", t1 - t0),
+                         ("structural base parameters", tb - t1),
+                         ("cutoff chosen by blocked validation", tc - tb),
+                         ("filter + decimate", t2 - tc),
                          ("regressor (Pinocchio, per kept sample)", t3 - t2),
-                         ("structural base parameters", t4 - t3),
                          ("excitation + consistent fit", t5 - t4),
                          ("identify_file, whole", t6 - t5), ("write yaml + urdf (checked)", t7 - t6)):
                 stages[k] = min(stages.get(k, np.inf), v)

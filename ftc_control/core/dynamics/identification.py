@@ -78,7 +78,8 @@ class FilterSpec:
     ----------
     cutoff_hz : float
         Cutoff of the Butterworth low-pass (Hz), run forwards and backwards (zero phase;
-        the magnitude response is squared, -6 dB at the cutoff). 0: :func:`auto_cutoff`.
+        the magnitude response is squared, -6 dB at the cutoff). 0: :func:`auto_cutoff`
+        in :func:`prepare_motion` (``ftc identify`` chooses by :func:`choose_cutoff`).
     order : int
         Order of the Butterworth filter (each pass).
     rate_hz : float
@@ -182,7 +183,10 @@ def auto_cutoff(t: Any, q: Any, factor: float = 9.0) -> float:
     top frequency); above it the torque holds sensor noise and unmodelled resonances that
     would only bias the fit. The factor is calibrated on the UR10e logs: their 12-harmonic
     excitation tops out at 0.34 Hz, and 3 Hz is where the error on the two validation logs
-    was lowest (2.5 to 3.5 Hz all did well; docs/identification.md).
+    was lowest (2.5 to 3.5 Hz all did well; docs/identification.md). It does not hold
+    elsewhere (200 Hz, its cap, on a 1 kHz log of a coarse encoder or of a real arm on a
+    jittery host clock): ``ftc identify`` uses :func:`choose_cutoff`; this stays the default
+    of :func:`prepare_motion` alone.
     """
     from scipy.signal import welch
 
