@@ -1096,9 +1096,10 @@ def choose_cutoff(model: Any, base: BaseParameters, prior: Parameters, t: Any, q
        that best filter (1.), at every held-out instant: the difference between candidates
        is then only their parameters. The cutoff of the lowest ``score`` is chosen.
 
-    The candidates are :func:`cutoff_candidates` (ratio √2), then the two midpoints (ratio
-    2^¼) around the best; the fit then sees 5 x the chosen cutoff as its rate (the band the
-    filter kept, with margin). The fits of the folds are :func:`fit`'s weighted least
+    The candidates are :func:`cutoff_candidates` (ratio √2; upwards, they stop after two in
+    a row above the best whose own-filter score is more than twice the best one's: there
+    the noise only grows), then the two midpoints (ratio 2^¼) around the best; the fit then
+    sees 5 x the chosen cutoff as its rate (the band the filter kept, with margin). The fits of the folds are :func:`fit`'s weighted least
     squares with its prior toward ``prior``, without the consistency constraints (its
     closed-form start, by normal equations: one Gram matrix per candidate and fold).
 
@@ -1261,10 +1262,17 @@ def choose_cutoff(model: Any, base: BaseParameters, prior: Parameters, t: Any, q
         own[c] = held_out_rms(Ws, tau_fine[coarse], fine_block[coarse], xs)
 
     steps = len(cands) + (3 if refine else 1)
+    rising = 0
     for i, c in enumerate(cands):
         evaluate(float(c))
         if progress is not None:
             progress((i + 1) / steps)
+        # above the band the noise only grows: stop after two candidates at twice the best
+        own_rms = {k: float(np.sqrt(np.mean(r ** 2))) for k, r in own.items()}
+        rising = rising + 1 if own_rms[float(c)] > 2.0 * min(own_rms.values()) and \
+            float(c) > min(own_rms, key=lambda k: own_rms[k]) else 0
+        if refine and rising >= 2:
+            break
     pooled = {c: float(np.sqrt(np.mean(r ** 2))) for c, r in own.items()}
     c_pred = min(pooled, key=lambda c: pooled[c])
     Wp = stack(filtered(c_pred), fine_idx, True)[0]
