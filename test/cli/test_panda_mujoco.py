@@ -110,3 +110,50 @@ def test_rotor_inertia_bound_of_ftc_tune() -> None:
         plant = build_node_objects("plant_simulator", pp)["plant"]
         lo, hi = ratio_range(plant, nominal, pts)
         assert g_lo <= lo and hi <= g_hi
+
+
+@pytest.mark.slow
+def test_identify_then_control(tmp_path: Path) -> None:
+    """The workflow of a new arm (docs/robustness.md, "Identify, then control"): an excitation
+    run on the MuJoCo plant (rotor inertia 0.1 kg·m² the URDF does not have), recorded with
+    the torques in /joint_states' effort; ftc identify --plant keep on that bag; the
+    controller with the identified model tracks random waypoints to <= 1e-3 rad and at most
+    half the error of the URDF-nominal controller on the same waypoints and plant."""
+    import yaml
+
+    from ftc_control.core.simulation.scenario import node_values, read_params_file
+    excite, ident = tmp_path / "excite", tmp_path / "ident" / "panda_identified.yaml"
+    r = _ftc(["sim", "--params", str(PARAMS), "--trajectory",
+              str(scenario_path("panda_excitation")), "--duration", "20.5", "--output",
+              str(excite), "--no-sensitivity", "--quiet"])
+    assert r.returncode == 0, r.stderr
+    r = _ftc(["identify", str(excite / "bag"), "--params", str(PARAMS), "--plant", "keep",
+              "--output", str(ident), "--no-figure", "--quiet"])
+    assert r.returncode == 0, r.stderr + r.stdout
+    # --plant keep: the plant as it was (MuJoCo, its rotor inertia), the models identified
+    doc_in = node_values(read_params_file(PARAMS), PARAMS)
+    doc_out = node_values(yaml.safe_load(ident.read_text()), ident)
+    assert doc_out["plant_simulator"]["engine"] == "mujoco"
+    for key, value in doc_in["plant_simulator"].items():
+        if key != "urdf_path":
+            assert doc_out["plant_simulator"][key] == value, key
+    ident_sc = load_scenario_with(ident)
+    ctl = ident_sc.params["ftc_controller"]
+    assert ctl["urdf_path"].endswith("panda_identified.urdf")
+    assert min(ctl["nominal_model.armature"]) > 0.05       # the rotor inertia was found
+    # the same waypoints, the same plant: identified against URDF-nominal
+    urdf_sc = load_scenario_with(PARAMS)
+    model = build_node_objects("ftc_controller", urdf_sc.params["ftc_controller"])["nominal"]
+    check = mujoco_collision_check(mujoco_plant_of(urdf_sc.params["plant_simulator"]))
+    cmd = random_waypoints(5, model, np.asarray(urdf_sc.params["plant_simulator"][
+        "initial_position"]), collides=check)
+    end = cmd.points[-1].time_from_start_ns * 1e-9 + 0.5
+    worst = {}
+    for name, sc in (("identified", ident_sc), ("urdf", urdf_sc)):
+        run = simulate(sc, end, trajectories=[(-1, cmd)])
+        m = RunData.from_sim(run).metrics()["waypoints"]["joints"]
+        worst[name] = max(m[j]["rms_tracking_error_after_first_waypoint_rad"]
+                          for j in run.joints)
+        assert np.all(np.isfinite(run.tau))
+    assert worst["identified"] <= 1e-3, worst
+    assert worst["identified"] <= 0.5 * worst["urdf"], worst
