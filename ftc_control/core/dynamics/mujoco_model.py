@@ -62,7 +62,8 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from ftc_control.core.dynamics.urdf import ModelChanges, UrdfDocument, resolve_package_uri
+from ftc_control.core.dynamics.urdf import (ModelChanges, UrdfDocument, resolve_package_uri,
+                                            resolve_urdf_path)
 from ftc_control.errors import FtcNumericalError, FtcParameterError
 
 #: Integrators a scenario may name (``file``: the model file's own).
@@ -90,25 +91,15 @@ def _mujoco() -> Any:
 
 
 def resolve_mjcf_path(path: str, base_dirs: Sequence[Path | str] = ()) -> Path:
-    """An existing file for ``mjcf_path``: a ``package://`` URI, an absolute path, or a path
-    relative to one of ``base_dirs`` (the params file's folder) or to the working directory.
+    """An existing file for ``mjcf_path``, found as ``urdf_path`` is
+    (:func:`ftc_control.core.dynamics.urdf.resolve_urdf_path`).
 
     Raises
     ------
     FtcParameterError
         Naming ``mjcf_path`` if no such file exists.
     """
-    if path.startswith("package://"):
-        return resolve_package_uri(path, "mjcf_path")
-    if path.startswith("file://"):
-        path = path[len("file://"):]
-    p = Path(path).expanduser()
-    tried = [p] if p.is_absolute() else [Path(b) / p for b in base_dirs] + [Path.cwd() / p]
-    for cand in tried:
-        if cand.is_file():
-            return cand.resolve()
-    raise FtcParameterError("mjcf_path", f"no MJCF file {path!r} (looked for "
-                                         f"{', '.join(str(c) for c in tried)})")
+    return resolve_urdf_path(path, base_dirs, what="mjcf_path", kind="MJCF")
 
 
 @dataclass(frozen=True)

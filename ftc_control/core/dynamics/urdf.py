@@ -90,17 +90,19 @@ def resolve_package_uri(uri: str, what: str = "urdf_path") -> Path:
     raise FtcParameterError(what, f"{uri}: no file {rel!r} in package {pkg!r}")
 
 
-def resolve_urdf_path(path: str, base_dirs: Sequence[Path | str] = ()) -> Path:
-    """An existing file for ``urdf_path``: a ``package://`` URI, an absolute path, or a path
-    relative to one of ``base_dirs`` (the params file's folder) or to the working directory.
+def resolve_urdf_path(path: str, base_dirs: Sequence[Path | str] = (), *,
+                      what: str = "urdf_path", kind: str = "URDF") -> Path:
+    """An existing file for ``urdf_path`` (or another model file parameter, ``what``, such as
+    ``mjcf_path``): a ``package://`` URI, an absolute path, or a path relative to one of
+    ``base_dirs`` (the params file's folder) or to the working directory.
 
     Raises
     ------
     FtcParameterError
-        Naming ``urdf_path`` if no such file exists.
+        Naming ``what`` if no such file exists.
     """
     if path.startswith("package://"):
-        return resolve_package_uri(path)
+        return resolve_package_uri(path, what)
     if path.startswith("file://"):
         path = path[len("file://"):]
     p = Path(path).expanduser()
@@ -108,8 +110,8 @@ def resolve_urdf_path(path: str, base_dirs: Sequence[Path | str] = ()) -> Path:
     for cand in tried:
         if cand.is_file():
             return cand.resolve()
-    raise FtcParameterError("urdf_path", f"no URDF file {path!r} (looked for "
-                                         f"{', '.join(str(c) for c in tried)})")
+    raise FtcParameterError(what, f"no {kind} file {path!r} (looked for "
+                                  f"{', '.join(str(c) for c in tried)})")
 
 
 def urdf_text(urdf_path: str, robot_description: str) -> tuple[str, str]:

@@ -798,30 +798,31 @@ def tolerated_armature(sc: ScenarioFile, nominal_armature: Sequence[float],
         return armature_ratio_range(sc, np.full(n, a), np.full(n, a), nom, pts)
 
     g_lo, g_hi = gamma_range
-    inside = [a for a in np.geomspace(1e-4, high, 25) if g_lo <= rng(a)[0] and rng(a)[1] <= g_hi]
-    if rng(0.0)[1] <= g_hi and rng(0.0)[0] >= g_lo:
-        inside = [0.0] + inside
-    if not inside:
+
+    def ok(a: float) -> bool:
+        r = rng(a)
+        return g_lo <= r[0] and r[1] <= g_hi
+
+    grid = [0.0] + [float(x) for x in np.geomspace(1e-4, high, 25)]
+    good = [ok(a) for a in grid]
+    if not any(good):
         return math.nan, math.nan
-    a0, a1 = min(inside), max(inside)
-    # refine both edges
-    lo_out = 0.0 if a0 == 0.0 else a0 / 1.5
-    for _ in range(20) if a0 > 0 else ():
-        mid = 0.5 * (lo_out + a0)
-        r = rng(mid)
-        if r[1] <= g_hi and r[0] >= g_lo:
-            a0 = mid
-        else:
-            lo_out = mid
-    hi_out = a1 * 1.5
-    for _ in range(20) if a1 < high else ():
-        mid = 0.5 * (a1 + hi_out)
-        r = rng(mid)
-        if r[1] <= g_hi and r[0] >= g_lo:
-            a1 = mid
-        else:
-            hi_out = mid
+    i0 = good.index(True)
+    i1 = len(good) - 1 - good[::-1].index(True)
+    a0 = grid[i0] if i0 == 0 else _bisect(ok, grid[i0], grid[i0 - 1])
+    a1 = grid[i1] if i1 == len(grid) - 1 else _bisect(ok, grid[i1], grid[i1 + 1])
     return a0, a1
+
+
+def _bisect(ok: Any, inside: float, outside: float, steps: int = 20) -> float:
+    """The edge of ``ok`` between ``inside`` (ok) and ``outside`` (not), from the inside."""
+    for _ in range(steps):
+        mid = 0.5 * (inside + outside)
+        if ok(mid):
+            inside = mid
+        else:
+            outside = mid
+    return inside
 
 
 def tuned_document(doc: Mapping[str, Any], design: Design, *, scenario: str | None = None

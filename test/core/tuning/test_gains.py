@@ -263,3 +263,38 @@ def test_bad_simulation_check_options_are_named(design2: tuple[T.Design, T.Bound
     doc = yaml.safe_load(scenario_path("oftc2").read_text())
     with pytest.raises(FtcParameterError, match="verify duration"):
         T.check_in_simulation(doc, design, bounds, **kwargs)
+
+
+def test_tolerated_range_is_where_the_conditions_hold(design2: tuple[T.Design, T.Bounds]
+                                                      ) -> None:
+    """The range a design claims to tolerate contains the range it was designed for; at its
+    upper edge the sampled loop's radius crosses 1, at its lower edge Remark 4's k3 = d."""
+    design, bounds = design2
+    g_lo, g_hi = design.derived["tolerated"]
+    lo, hi = bounds.inertia_ratio
+    assert g_lo <= lo and hi <= g_hi
+    gh, beta = design.derived["gamma_hat"], design.derived["beta"]
+
+    def radius(g: float) -> float:
+        return max(T.velocity_loop_radius(g / gh, d, beta=beta) for d in range(bounds.delay + 1))
+
+    assert radius(0.99 * g_hi) < 1.0 <= radius(1.03 * g_hi)
+    # d's inertia part at g_lo's c equals k3 - d_torque on the tightest joint
+    c_design = max(abs(1 - 1 / lo), abs(1 - 1 / hi))
+    c = 1.0 / g_lo - 1.0
+    k3 = np.asarray(design.controller["k3"])
+    d_at = c / c_design * design.derived["d_inertia"] + design.derived["d_torque"]
+    assert np.min(k3 - d_at) == pytest.approx(0.0, abs=1e-9 * float(np.max(k3)))
+
+
+def test_tolerance_of_a_file(capsys: pytest.CaptureFixture) -> None:
+    """ftc tune --tolerance: a file tuned for the URDF as it is tolerates no rotor inertia by
+    the conditions; the file tuned with --armature 0 0.3 tolerates that range."""
+    assert main(["tune", "--params", str(scenario_path("panda_trajectory")),
+                 "--tolerance"]) == 0
+    out = capsys.readouterr().out
+    assert "no plant rotor inertia keeps" in out
+    assert main(["tune", "--params", str(scenario_path("panda_mujoco")), "--tolerance"]) == 0
+    out = capsys.readouterr().out
+    a_lo, a_hi = (float(x) for x in out.split("from ")[1].split(" kg")[0].split(" to "))
+    assert a_lo == 0.0 and a_hi >= 0.3
