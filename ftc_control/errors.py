@@ -40,3 +40,8 @@ class FtcTrajectoryError(FtcInputError):
     def __init__(self, field: str, message: str) -> None:
         super().__init__(f"{field}: {message}")
         self.field = field
+
+
+class FtcClusterError(FtcError, ConnectionError):
+    """A Dask cluster cannot be reached or cannot finish a study (no scheduler answers,
+    no worker is left, a task keeps failing)."""

@@ -30,6 +30,7 @@ _COMMANDS = (
     ("observe", "ftc_control.cli.observe"),
     ("tune", "ftc_control.cli.tune"),
     ("montecarlo", "ftc_control.cli.montecarlo"),
+    ("sweep", "ftc_control.cli.sweep"),
     ("tune-observer", "ftc_control.cli.tune_observer"),
     ("identify", "ftc_control.cli.identify"),
     ("send-trajectory", "ftc_control.cli.send_trajectory"),

@@ -24,8 +24,8 @@ class Progress:
         self._marks = {0.0, 0.5, 1.0}
         self._done_marks: set[float] = set()
 
-    def __call__(self, fraction: float) -> None:
-        """Report ``fraction`` in [0, 1] done."""
+    def __call__(self, fraction: float, detail: str = "") -> None:
+        """Report ``fraction`` in [0, 1] done, and ``detail`` after it (runs done, rate ...)."""
         if not self.enabled:
             return
         now = time.monotonic()
@@ -36,13 +36,16 @@ class Progress:
             self._last = now
             bar = "#" * int(30 * fraction) + "." * (30 - int(30 * fraction))
             end = "\n" if fraction >= 1.0 else ""
-            self.stream.write(f"\r{self.label} [{bar}] {100 * fraction:5.1f}%  {elapsed:6.1f} s{end}")
+            tail = f"  {detail}" if detail else ""
+            self.stream.write(f"\r{self.label} [{bar}] {100 * fraction:5.1f}%  {elapsed:6.1f} s"
+                              f"{tail}\x1b[K{end}")
             self.stream.flush()
             return
         for mark in sorted(self._marks - self._done_marks):
             if fraction >= mark:
                 self._done_marks.add(mark)
-                self.stream.write(f"{self.label}: {100 * mark:.0f}% ({elapsed:.1f} s)\n")
+                tail = f", {detail}" if detail else ""
+                self.stream.write(f"{self.label}: {100 * mark:.0f}% ({elapsed:.1f} s{tail})\n")
                 self.stream.flush()
 
 

@@ -794,9 +794,19 @@ def node_values(doc: Mapping[str, Any], path: Path | str | None = None, every: b
 
 def parse_scenario(doc: Mapping[str, Any], path: Path | str | None = None) -> ScenarioFile:
     """Split and validate a params-file document (already parsed YAML)."""
+    return scenario_from_values(node_values(doc, path), path)
+
+
+def scenario_from_values(values: Mapping[str, Mapping[str, Any]],
+                         path: Path | str | None = None) -> ScenarioFile:
+    """Validate the flat parameters of each node (:func:`node_values`) as one scenario.
+
+    ``path`` is the params file they came from (a relative ``urdf_path`` resolves against its
+    folder). Raises FtcParameterError naming the first offending parameter, or ``joints`` if
+    the nodes disagree on them.
+    """
     base_dirs = (Path(path).resolve().parent,) if path else ()
-    out = {node: validate_node(node, values, base_dirs)
-           for node, values in node_values(doc, path).items()}
+    out = {node: validate_node(node, vals, base_dirs) for node, vals in values.items()}
     joints = {node: tuple(p["joints"]) for node, p in out.items()}
     if len(set(joints.values())) != 1:
         raise FtcParameterError("joints", f"{path}: nodes disagree on joints: {joints}")

@@ -248,3 +248,48 @@ def summarize(runs: Sequence[Mapping[str, Any]], joints: Sequence[str], *, worst
                      "settled": r["settled"], "diverged": r["diverged"], "drawn": r["drawn"]}
                     for r in order]
     return out
+
+
+@dataclass(frozen=True)
+class MonteCarloStudy:
+    """``ftc montecarlo``'s runs, numbered: run ``i`` is plant ``i // V`` under version
+    ``i % V`` (``V`` versions), the plant drawn from ``(seed, i // V)`` around the first
+    version's plant section (:func:`draw_plant`), so a run depends on its index alone.
+
+    Attributes
+    ----------
+    versions : tuple of ScenarioFile
+    ranges : tuple of ParamRange
+    seed : int
+    plants : int
+    duration, transient, band, hold : float
+        As :func:`run_one` takes them (s, s, rad, s).
+    key : str
+        Names the study in a cache (the caller's choice).
+    """
+
+    versions: tuple[ScenarioFile, ...]
+    ranges: tuple[ParamRange, ...]
+    seed: int
+    plants: int
+    duration: float
+    transient: float = 1.0
+    band: float = 0.01
+    hold: float = 0.5
+    key: str = "montecarlo"
+
+    @property
+    def total(self) -> int:
+        """Runs: plants x versions."""
+        return self.plants * len(self.versions)
+
+    def run(self, i: int, cache: dict[Any, Any] | None = None) -> dict[str, Any]:
+        """:func:`run_one` of run ``i``; ``cache`` (the caller's) keeps the drawn plants."""
+        k, v = divmod(int(i), len(self.versions))
+        cache = {} if cache is None else cache
+        ckey = (self.key, "plant", k)
+        if ckey not in cache:
+            cache[ckey] = draw_plant(self.versions[0], self.ranges, self.seed, k)[0]
+        sc = with_plant(self.versions[v], cache[ckey])
+        return run_one(sc, self.duration, transient=self.transient, band=self.band,
+                       hold=self.hold)

@@ -1,0 +1,1 @@
+"""Studies on Dask distributed (``ftc sweep``, ``ftc montecarlo``): the engine."""

@@ -1,0 +1,273 @@
+"""Studies on Dask distributed: a local cluster or a running one, the same code for both.
+
+:class:`Engine` opens a Dask ``Client``: with no scheduler address, on an in-process
+``LocalCluster`` of ``workers`` single-threaded worker processes (one per core by default;
+the closed loop holds the GIL, so processes, not threads); with one (``tcp://host:8786``),
+on a running cluster (``dask scheduler`` and ``dask worker`` on other hosts, each with this
+package installed at the same version). :meth:`Engine.map` runs a study's numbered runs
+there, in batches, and hands each batch's results to the caller as it arrives.
+
+A study is any picklable object with ``key`` (str) and ``run(index, cache) -> result``
+(:class:`~ftc_control.core.tuning.sweep.Study`,
+:class:`~ftc_control.core.tuning.montecarlo.MonteCarloStudy`); a run's result depends on its
+index alone, so it may run anywhere, and run again.
+
+Why batches, and how big. The scheduler spends a fraction of a millisecond on each task
+(docs/sweeps.md measures it here), so runs of a few milliseconds, one per task, would make
+it the bottleneck of a large cluster, and a million tasks at once would fill its memory.
+So :meth:`map` keeps at most ``window`` (2 per worker thread) batches in flight, and sizes
+each batch from the run times measured so far to take about ``task_seconds`` (1 s by
+default): the first wave is one run per task, and near the end batches shrink so that every
+worker stays busy to the last run.
+
+Nothing lost, nothing counted twice: a worker that dies takes its tasks with it; the
+scheduler gives them to other workers (and so does :meth:`map` if the scheduler gives up on
+one, ``KilledWorker``), and a batch's results come back once, as one piece; the caller gets
+every index exactly once. Each worker keeps a small cache per study (a point's checked
+scenario, a drawn plant) in this module, the only state here.
+"""
+from __future__ import annotations
+
+import logging
+import math
+import os
+import time
+import uuid
+from collections import OrderedDict, deque
+from dataclasses import dataclass
+from typing import Any, Callable, Iterable, MutableMapping, Protocol, Sequence
+
+from ftc_control.errors import FtcClusterError, FtcParameterError
+
+#: Seconds to wait for a scheduler before saying it does not answer.
+CONNECT_TIMEOUT = 8.0
+#: A study with no worker at all for this long is abandoned (s).
+NO_WORKER_TIMEOUT = 60.0
+#: Times a batch is submitted again after its task was lost with its worker.
+RETRIES = 5
+
+
+class Runnable(Protocol):
+    """What :meth:`Engine.map` runs: numbered runs, each a function of its index."""
+
+    key: str
+
+    def run(self, index: int, cache: MutableMapping[Any, Any]) -> Any:  # pragma: no cover
+        ...
+
+
+class _Lru(OrderedDict):  # type: ignore[type-arg]
+    """A bounded cache: the oldest entry goes when a new one would exceed ``size``."""
+
+    def __init__(self, size: int) -> None:
+        super().__init__()
+        self.size = size
+
+    def __getitem__(self, key: Any) -> Any:
+        value = super().__getitem__(key)
+        self.move_to_end(key)
+        return value
+
+    def __setitem__(self, key: Any, value: Any) -> None:
+        super().__setitem__(key, value)
+        self.move_to_end(key)
+        while len(self) > self.size:
+            self.popitem(last=False)
+
+
+#: Per worker process: study key -> its cache.
+_CACHES: "OrderedDict[str, _Lru]" = OrderedDict()
+
+
+def run_batch(study: Runnable, indices: Sequence[int]) -> tuple[list[tuple[int, Any]], float]:
+    """The task a worker runs: ``([(index, result), ...], seconds)``."""
+    cache = _CACHES.get(study.key)
+    if cache is None:
+        cache = _CACHES[study.key] = _Lru(512)
+        while len(_CACHES) > 4:
+            _CACHES.popitem(last=False)
+    t0 = time.perf_counter()
+    out = [(int(i), study.run(int(i), cache)) for i in indices]
+    return out, time.perf_counter() - t0
+
+
+@dataclass
+class MapStats:
+    """What :meth:`Engine.map` did."""
+
+    runs: int = 0
+    tasks: int = 0
+    resubmitted: int = 0
+    compute_s: float = 0.0          #: the runs' own time, summed over the workers
+    wall_s: float = 0.0
+    largest_batch: int = 0
+    bytes_in: int = 0               #: pickled size of one task's study (sent with each task)
+
+
+class Engine:
+    """A Dask client on a local cluster or a running one (a context manager).
+
+    Parameters
+    ----------
+    scheduler : str, optional
+        Address of a running scheduler (``tcp://10.0.0.5:8786``, ``10.0.0.5:8786``); None:
+        an in-process LocalCluster.
+    workers : int
+        Worker processes of the LocalCluster; 0: one per core. Ignored with ``scheduler``.
+    timeout : float
+        Seconds to wait for the scheduler (:data:`CONNECT_TIMEOUT`).
+
+    Raises
+    ------
+    FtcClusterError
+        If the scheduler does not answer within ``timeout``.
+    FtcParameterError
+        For a negative ``workers`` or a malformed address.
+    """
+
+    def __init__(self, scheduler: str | None = None, workers: int = 0, *,
+                 timeout: float = CONNECT_TIMEOUT) -> None:
+        if workers < 0:
+            raise FtcParameterError("--workers", f"expected 0 (one per core) or more, got "
+                                                 f"{workers}")
+        from distributed import Client, LocalCluster
+
+        self.cluster: Any = None
+        self.scheduler = scheduler
+        if scheduler:
+            address = scheduler if "://" in scheduler else f"tcp://{scheduler}"
+            host, _, port = address.split("://", 1)[1].rpartition(":")
+            if not host or not port.isdigit():
+                raise FtcParameterError("--scheduler", f"expected HOST:PORT or "
+                                                       f"tcp://HOST:PORT, got {scheduler!r}")
+            logging.getLogger("distributed").setLevel(logging.CRITICAL)
+            t0 = time.monotonic()
+            try:
+                self.client = Client(address, timeout=timeout, set_as_default=False)
+            except (OSError, TimeoutError) as exc:
+                raise FtcClusterError(
+                    f"--scheduler {scheduler}: no Dask scheduler answered within "
+                    f"{time.monotonic() - t0:.1f} s ({type(exc).__name__}: {exc}); start one "
+                    f"with 'dask scheduler' and workers with 'dask worker {address}'") from None
+            logging.getLogger("distributed").setLevel(logging.ERROR)
+            self.description = f"Dask scheduler {address}"
+        else:
+            n = workers or os.cpu_count() or 1
+            self.cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
+                                        dashboard_address=None, silence_logs=logging.ERROR)
+            self.client = Client(self.cluster, set_as_default=False)
+            self.description = f"local Dask cluster, {n} worker processes"
+
+    def __enter__(self) -> Engine:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def close(self) -> None:
+        """Close the client (and the local cluster)."""
+        logging.getLogger("distributed").setLevel(logging.CRITICAL)
+        try:
+            self.client.close(timeout=5)
+        except Exception:  # noqa: BLE001 - closing after an interrupt: nothing left to save
+            pass
+        if self.cluster is not None:
+            try:
+                self.cluster.close(timeout=5)
+            except Exception:  # noqa: BLE001
+                pass
+
+    def threads(self) -> int:
+        """Worker threads now in the cluster."""
+        return int(sum(self.client.nthreads().values()))
+
+    def map(self, study: Runnable, indices: Iterable[int],
+            on_batch: Callable[[list[tuple[int, Any]]], None], *, task_seconds: float = 1.0,
+            max_batch: int = 10_000, window: int | None = None) -> MapStats:
+        """Run ``study.run(i)`` for every ``i`` of ``indices`` on the cluster.
+
+        ``on_batch([(i, result), ...])`` is called in this thread as each batch comes back;
+        every index comes back exactly once (a batch lost with its worker runs again).
+
+        Raises
+        ------
+        FtcClusterError
+            If no worker has been in the cluster for :data:`NO_WORKER_TIMEOUT`, or a batch
+            failed :data:`RETRIES` times over.
+        """
+        from distributed import wait
+        from distributed.client import FutureCancelledError
+
+        import pickle
+
+        todo = deque(sorted({int(i) for i in indices}))
+        stats = MapStats(bytes_in=len(pickle.dumps(study)))
+        t0 = time.monotonic()
+        inflight: dict[Any, tuple[list[int], int]] = {}
+        per_run: float | None = None
+        seen: set[int] = set()
+        no_workers_since: float | None = None
+        threads = max(self.threads(), 1)
+
+        def submit(batch: list[int], attempt: int) -> None:
+            key = f"ftc-{study.key[:10]}-{batch[0]}-{len(batch)}-{uuid.uuid4().hex[:8]}"
+            fut = self.client.submit(run_batch, study, batch, key=key, pure=False, retries=0)
+            inflight[fut] = (batch, attempt)
+            stats.tasks += 1
+
+        try:
+            while todo or inflight:
+                cap = window or 2 * threads
+                while todo and len(inflight) < cap:
+                    if per_run is None:
+                        size = 1
+                    else:
+                        size = int(max(1, min(max_batch, task_seconds / max(per_run, 1e-6))))
+                        size = min(size, max(1, math.ceil(len(todo) / (2 * threads))))
+                    batch = [todo.popleft() for _ in range(min(size, len(todo)))]
+                    stats.largest_batch = max(stats.largest_batch, len(batch))
+                    submit(batch, 0)
+                try:
+                    with self.client.as_current():
+                        done = wait(list(inflight), timeout=2.0,
+                                    return_when="FIRST_COMPLETED").done
+                except TimeoutError:
+                    done = set()
+                threads = self.threads()
+                if threads == 0:
+                    no_workers_since = no_workers_since or time.monotonic()
+                    if time.monotonic() - no_workers_since > NO_WORKER_TIMEOUT:
+                        raise FtcClusterError(f"{self.description}: no worker for "
+                                              f"{NO_WORKER_TIMEOUT:g} s; {len(todo) + sum(len(b) for b, _ in inflight.values())} runs not done")
+                    threads = 1
+                else:
+                    no_workers_since = None
+                for fut in done:
+                    batch, attempt = inflight.pop(fut)
+                    if fut.status == "finished":
+                        rows, secs = fut.result()
+                        fut.release()
+                        fresh = [(i, r) for i, r in rows if i not in seen]
+                        seen.update(i for i, _ in fresh)
+                        stats.runs += len(fresh)
+                        stats.compute_s += secs
+                        per_run = stats.compute_s / max(stats.runs, 1)
+                        if fresh:
+                            on_batch(fresh)
+                        continue
+                    try:
+                        exc = fut.exception()
+                    except FutureCancelledError as err:
+                        exc = err
+                    fut.release()
+                    if attempt + 1 >= RETRIES:
+                        raise FtcClusterError(f"runs {batch[0]}..{batch[-1]} failed "
+                                              f"{RETRIES} times; last: {type(exc).__name__}: "
+                                              f"{exc}")
+                    stats.resubmitted += 1
+                    submit(batch, attempt + 1)
+        finally:
+            for fut in inflight:
+                fut.cancel()
+            stats.wall_s = time.monotonic() - t0
+        return stats
