@@ -4,7 +4,6 @@ from __future__ import annotations
 import argparse
 import csv
 import json
-import multiprocessing as mp
 import os
 import sys
 import time
@@ -27,7 +26,7 @@ def register(sub: Any) -> None:
         description="Draw N plants inside stated ranges around the scenario's plant (default: "
                     "each inertia parameter ±50 %%, friction ±100 %%, disturbance amplitude "
                     "0-3x, initial error ±0.3 rad), run the scenario and a baseline on the "
-                    "same plants, on all cores, and write DIR/runs.csv (one row per run and "
+                    "same plants, on a Dask cluster (local: one worker process per core; or --scheduler), and write DIR/runs.csv (one row per run and "
                     "version), DIR/metrics.json (share settled, distributions, the worst runs "
                     "and their parameters), DIR/summary.md and PNG figures.",
         epilog="example: ftc montecarlo --params config/oftc1_implicit.yaml --runs 200 "
@@ -57,7 +56,10 @@ def register(sub: Any) -> None:
     p.add_argument("--transient", type=float, default=1.0, metavar="S",
                    help="RMS figures use t >= this (default: 1 s)")
     p.add_argument("--workers", type=int, default=0, metavar="K",
-                   help="processes (default: one per core)")
+                   help="worker processes of the local Dask cluster (default: one per core)")
+    p.add_argument("--scheduler", metavar="ADDRESS",
+                   help="a running Dask scheduler (tcp://HOST:PORT) instead of a local "
+                        "cluster (see ftc sweep --help)")
     p.add_argument("--set", action="append", default=[], metavar="[NODE:]NAME=VALUE",
                    help="override a parameter of FILE (and of the baseline) (repeatable)")
     p.add_argument("--quiet", action="store_true", help="no progress output")
@@ -92,29 +94,6 @@ def baseline_of(path: Path, doc: dict[str, Any], sc: ScenarioFile, overrides: Se
         sets.append("velocity_observer:discretization=explicit")
     base = parse_scenario(apply_overrides(json.loads(json.dumps(doc)), sets), path)
     return f"{sc.name} explicit", base
-
-
-# --- worker processes ----------------------------------------------------------------------
-_VERSIONS: list[ScenarioFile] = []
-_OPTS: dict[str, float] = {}
-
-
-def _init(versions: list[ScenarioFile], opts: dict[str, float]) -> None:
-    global _VERSIONS, _OPTS
-    _VERSIONS, _OPTS = versions, opts
-
-
-def _work(task: tuple[int, int, dict[str, Any]]) -> tuple[int, int, dict[str, Any]]:
-    run_idx, ver, plant = task
-    sc = mc.with_plant(_VERSIONS[ver], plant)
-    res = mc.run_one(sc, _OPTS["duration"], transient=_OPTS["transient"], band=_OPTS["band"],
-                     hold=_OPTS["hold"])
-    return run_idx, ver, res
-
-
-def _pool(workers: int, versions: list[ScenarioFile], opts: dict[str, float]) -> Any:
-    method = "fork" if "fork" in mp.get_all_start_methods() else "spawn"
-    return mp.get_context(method).Pool(workers, initializer=_init, initargs=(versions, opts))
 
 
 def run(args: argparse.Namespace) -> int:
@@ -154,26 +133,32 @@ def run(args: argparse.Namespace) -> int:
     out = Path(args.output)
     out.mkdir(parents=True, exist_ok=True)
     draws = [mc.draw_plant(sc, ranges, args.seed, k) for k in range(args.runs)]
-    tasks = [(k, v, draws[k][0]) for k in range(args.runs) for v in range(len(versions))]
-    workers = args.workers or os.cpu_count() or 1
-    opts = {"duration": float(args.duration), "transient": float(args.transient),
-            "band": float(args.band), "hold": float(args.hold)}
-    progress = Progress(f"ftc montecarlo ({len(tasks)} runs, {workers} processes)",
-                        enabled=not args.quiet)
+    study = mc.MonteCarloStudy(tuple(v for _, v in versions), tuple(ranges), int(args.seed),
+                               int(args.runs), float(args.duration), float(args.transient),
+                               float(args.band), float(args.hold),
+                               key=f"montecarlo-{os.getpid()}-{time.time_ns()}")
+    nver = len(versions)
     results: list[list[dict[str, Any] | None]] = [[None] * args.runs for _ in versions]
-    t0 = time.monotonic()
-    progress(0.0)
-    if workers == 1:
-        _init([v for _, v in versions], opts)
-        for i, task in enumerate(tasks):
-            k, v, res = _work(task)
-            results[v][k] = res
-            progress((i + 1) / len(tasks))
-    else:
-        with _pool(workers, [v for _, v in versions], opts) as pool:
-            for i, (k, v, res) in enumerate(pool.imap_unordered(_work, tasks, chunksize=2)):
+    from ftc_control.cluster.engine import Engine
+
+    with Engine(args.scheduler, args.workers) as engine:
+        progress = Progress(f"ftc montecarlo ({study.total} runs, {engine.description})",
+                            enabled=not args.quiet)
+        t0 = time.monotonic()
+        done = 0
+
+        def on_batch(batch: list[tuple[int, dict[str, Any]]]) -> None:
+            nonlocal done
+            for i, res in batch:
+                k, v = divmod(i, nver)
                 results[v][k] = res
-                progress((i + 1) / len(tasks))
+            done += len(batch)
+            el = time.monotonic() - t0
+            progress(done / study.total, f"{done}/{study.total} runs, {done / el:.1f} runs/s")
+
+        progress(0.0)
+        engine.map(study, range(study.total), on_batch)
+        where = engine.description
     wall = time.monotonic() - t0
     per_version = []
     for v, (label, _) in enumerate(versions):
@@ -191,7 +176,7 @@ def run(args: argparse.Namespace) -> int:
             s = sum(r["settled"] for r in rows)
             print(f"{label}: {s}/{len(rows)} settled ({100 * s / len(rows):.1f} %)",
                   file=sys.stderr)
-        print(f"ftc montecarlo: {len(tasks)} runs in {wall:.1f} s on {workers} processes; wrote "
+        print(f"ftc montecarlo: {study.total} runs in {wall:.1f} s on {where}; wrote "
               + ", ".join(str(f) for f in files), file=sys.stderr)
     return 0
 

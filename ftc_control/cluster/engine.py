@@ -197,6 +197,7 @@ class Engine:
         """
         from distributed import wait
         from distributed.client import FutureCancelledError
+        from distributed.scheduler import KilledWorker
 
         import pickle
 
@@ -260,6 +261,9 @@ class Engine:
                     except FutureCancelledError as err:
                         exc = err
                     fut.release()
+                    if not isinstance(exc, (KilledWorker, FutureCancelledError)):
+                        raise FtcClusterError(f"runs {batch[0]}..{batch[-1]}: "
+                                              f"{type(exc).__name__}: {exc}") from exc
                     if attempt + 1 >= RETRIES:
                         raise FtcClusterError(f"runs {batch[0]}..{batch[-1]} failed "
                                               f"{RETRIES} times; last: {type(exc).__name__}: "
