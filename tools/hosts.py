@@ -58,10 +58,10 @@ def _tc(ns: str, *args: str) -> None:
         raise HostsError(f"tc {' '.join(args)} in {ns}: {proc.stderr.strip()}")
 
 
-def namespaces() -> list[str]:
-    """Every network namespace whose name starts with ``ftc-``."""
+def namespaces(prefix: str = PREFIX) -> list[str]:
+    """Every network namespace whose name starts with ``prefix`` (``ftc-``)."""
     out = _ip("netns", "list").stdout.split()
-    return [name for name in out if name.startswith(PREFIX)]
+    return [name for name in out if name.startswith(prefix)]
 
 
 def can_make_hosts() -> tuple[bool, str]:
@@ -86,11 +86,15 @@ class Hosts:
         Host names (letters, digits, ``_``; at most 10 characters: interface names are short).
     net : int
         Third octet of the subnet 198.18.<net>.0/24 (distinct runs at once use distinct nets).
+    prefix : str
+        Start of every namespace's name (default ``ftc-``), so that users of one machine
+        keep apart.
     """
 
     names: Sequence[str]
     net: int = DEFAULT_NET
     made: list[str] = field(default_factory=list)
+    prefix: str = PREFIX
 
     def __post_init__(self) -> None:
         for n in self.names:
@@ -101,11 +105,11 @@ class Hosts:
 
     @property
     def switch(self) -> str:
-        return f"{PREFIX}{self.net}-sw"
+        return f"{self.prefix}{self.net}-sw"
 
     def ns(self, name: str) -> str:
         """The namespace of host ``name``."""
-        return f"{PREFIX}{self.net}-{name}"
+        return f"{self.prefix}{self.net}-{name}"
 
     def address(self, name: str) -> str:
         """The host's IPv4 address."""
@@ -149,8 +153,8 @@ class Hosts:
         """Remove the hosts and the switch of this net (deleting a namespace deletes its
         interfaces, and a veth pair goes with either end)."""
         mine = [self.switch] + [self.ns(n) for n in self.names]
-        for ns in namespaces():
-            if ns in mine or ns.startswith(f"{PREFIX}{self.net}-"):
+        for ns in namespaces(self.prefix):
+            if ns in mine or ns.startswith(f"{self.prefix}{self.net}-"):
                 _ip("netns", "del", ns, check=False)
         self.made.clear()
 

@@ -40,7 +40,7 @@ from typing import Any, Callable, Iterable, MutableMapping, Protocol, Sequence
 from ftc_control.errors import FtcClusterError, FtcParameterError
 
 #: Seconds to wait for a scheduler before saying it does not answer.
-CONNECT_TIMEOUT = 8.0
+CONNECT_TIMEOUT = 5.0
 #: A study with no worker at all for this long is abandoned (s).
 NO_WORKER_TIMEOUT = 60.0
 #: Times a batch is submitted again after its task was lost with its worker.
