@@ -12,7 +12,9 @@ Everything between them crosses the veth links (TCP).
     in the root namespace) gives runs.csv byte for byte (row for row).
 ``rate``
     the same study on 1 worker and on 2 workers, interleaved (1, 2, 1, 2, ...), the rate
-    from each sweep's engine (runs / wall of its map, the cluster already up): the ratio of
+    from each sweep's engine (runs / wall of its map, the cluster up and every worker warm:
+    ``engine.warm`` run on each, so that a new worker's imports and kernel loading are not
+    in the window): the ratio of
     the medians, target >= 1.8x. The machine's two cores are shared with other work
     (the load average is printed), which the ratio cannot separate out.
 
@@ -77,11 +79,14 @@ class Cluster:
                           "--name", name, "--no-dashboard"])
 
     def wait_workers(self, n: int) -> None:
+        """Until the scheduler has ``n`` workers, each with the kernels loaded (warm)."""
         code = (f"from distributed import Client; c = Client({self.addr!r}, timeout=20); "
                 f"c.wait_for_workers({n}, timeout=120); "
                 f"import time; t = time.time()\n"
                 f"while len(c.scheduler_info()['workers']) != {n} and time.time() < t + 60: "
                 f"time.sleep(0.2)\n"
+                f"from ftc_control.cluster.engine import warm\n"
+                f"c.run(warm)\n"
                 f"print(len(c.scheduler_info()['workers']))")
         out = subprocess.run(self.h.command("client", [sys.executable, "-c", code]),
                              capture_output=True, text=True, env=self.env, timeout=200)
@@ -199,9 +204,9 @@ def main() -> int:
     ap.add_argument("--net", type=int, default=125)
     ap.add_argument("--runs-total", type=int, default=2000)
     ap.add_argument("--duration", type=float, default=0.3)
-    ap.add_argument("--rate-runs", type=int, default=400)
+    ap.add_argument("--rate-runs", type=int, default=600)
     ap.add_argument("--rate-duration", type=float, default=1.0)
-    ap.add_argument("--rounds", type=int, default=3)
+    ap.add_argument("--rounds", type=int, default=4)
     ap.add_argument("--output", help="write the results as JSON here")
     args = ap.parse_args()
     ok, why = can_make_hosts()

@@ -91,6 +91,16 @@ def run_batch(study: Runnable, indices: Sequence[int]) -> tuple[list[tuple[int, 
     return out, time.perf_counter() - t0
 
 
+def warm() -> bool:
+    """Load the closed loop's kernels in this process (``client.run(warm)`` on every worker
+    before timing one: a fresh worker spends a few seconds on imports and numba's cache)."""
+    from ftc_control.core.simulation.closed_loop import simulate
+    from ftc_control.core.simulation.scenario import load_scenario, scenario_path
+
+    simulate(load_scenario(scenario_path("oftc1")), 0.05)
+    return True
+
+
 @dataclass
 class MapStats:
     """What :meth:`Engine.map` did."""
