@@ -3,7 +3,9 @@
 On an in-process LocalCluster of 2 worker processes (this machine's cores):
 
 - the scheduler's task rate: ``--tasks`` tasks of no work, one run each, through
-  ``Engine.map`` (submit, schedule, run, send back, hand over): tasks per second;
+  ``Engine.map`` (submit, schedule, run, send back, hand over): tasks per second, with the
+  engine's window (2 tasks per worker thread in flight: latency-bound) and with every task
+  in flight at once (what the scheduler itself sustains);
 - the same with batches (``task_seconds`` 0.05): runs per second when a task carries many;
 - the client's rows: one ``Study.run`` row formatted and appended to runs.csv, per second,
   and the bytes of a row (two joints, two grid parameters);
@@ -50,7 +52,10 @@ def main() -> int:
         e.map(Square(), range(20), lambda b: None, task_seconds=1e-9)     # warm
         st = e.map(Square(key="one"), range(args.tasks), lambda b: None, task_seconds=1e-9,
                    max_batch=1)
-        res["tasks_per_s_one_run_each"] = st.tasks / st.wall_s
+        res["tasks_per_s_one_run_each_window_4"] = st.tasks / st.wall_s
+        st = e.map(Square(key="wide"), range(args.tasks), lambda b: None, task_seconds=1e-9,
+                   max_batch=1, window=args.tasks)
+        res["tasks_per_s_one_run_each_all_in_flight"] = st.tasks / st.wall_s
         st = e.map(Square(key="batched"), range(50 * args.tasks), lambda b: None,
                    task_seconds=0.05)
         res["runs_per_s_batched_no_work"] = st.runs / st.wall_s

@@ -205,25 +205,30 @@ class Engine:
             If no worker has been in the cluster for :data:`NO_WORKER_TIMEOUT`, or a batch
             failed :data:`RETRIES` times over.
         """
-        from distributed import wait
+        import pickle
+
+        from distributed import as_completed
         from distributed.client import FutureCancelledError
         from distributed.scheduler import KilledWorker
-
-        import pickle
 
         todo = deque(sorted({int(i) for i in indices}))
         stats = MapStats(bytes_in=len(pickle.dumps(study)))
         t0 = time.monotonic()
         inflight: dict[Any, tuple[list[int], int]] = {}
+        # results come with the futures (a result() call per future is a round trip to the
+        # client's event loop: 76 tasks/s against 200 for map + gather here, under load)
+        ready = as_completed(with_results=True, raise_errors=False, loop=self.client.loop)
         per_run: float | None = None
         seen: set[int] = set()
         no_workers_since: float | None = None
         threads = max(self.threads(), 1)
+        checked = time.monotonic()
 
         def submit(batch: list[int], attempt: int) -> None:
             key = f"ftc-{study.key[:10]}-{batch[0]}-{len(batch)}-{uuid.uuid4().hex[:8]}"
             fut = self.client.submit(run_batch, study, batch, key=key, pure=False, retries=0)
             inflight[fut] = (batch, attempt)
+            ready.add(fut)
             stats.tasks += 1
 
         try:
@@ -238,26 +243,28 @@ class Engine:
                     batch = [todo.popleft() for _ in range(min(size, len(todo)))]
                     stats.largest_batch = max(stats.largest_batch, len(batch))
                     submit(batch, 0)
-                try:
-                    with self.client.as_current():
-                        done = wait(list(inflight), timeout=2.0,
-                                    return_when="FIRST_COMPLETED").done
-                except TimeoutError:
-                    done = set()
-                threads = self.threads()
-                if threads == 0:
-                    no_workers_since = no_workers_since or time.monotonic()
-                    if time.monotonic() - no_workers_since > NO_WORKER_TIMEOUT:
-                        raise FtcClusterError(f"{self.description}: no worker for "
-                                              f"{NO_WORKER_TIMEOUT:g} s; {len(todo) + sum(len(b) for b, _ in inflight.values())} runs not done")
-                    threads = 1
-                else:
-                    no_workers_since = None
-                for fut in done:
+                done = ready.next_batch(block=False) if ready.has_ready() else []
+                now = time.monotonic()
+                if now - checked > 2.0:      # who is there: the window, and no worker at all
+                    checked = now
+                    threads = self.threads()
+                    if threads == 0:
+                        no_workers_since = no_workers_since or now
+                        if now - no_workers_since > NO_WORKER_TIMEOUT:
+                            left = len(todo) + sum(len(b) for b, _ in inflight.values())
+                            raise FtcClusterError(f"{self.description}: no worker for "
+                                                  f"{NO_WORKER_TIMEOUT:g} s; {left} runs not "
+                                                  f"done")
+                        threads = 1
+                    else:
+                        no_workers_since = None
+                if not done:
+                    time.sleep(0.002)
+                    continue
+                for fut, res in done:
                     batch, attempt = inflight.pop(fut)
                     if fut.status == "finished":
-                        rows, secs = fut.result()
-                        fut.release()
+                        rows, secs = res
                         fresh = [(i, r) for i, r in rows if i not in seen]
                         seen.update(i for i, _ in fresh)
                         stats.runs += len(fresh)
@@ -266,11 +273,12 @@ class Engine:
                         if fresh:
                             on_batch(fresh)
                         continue
-                    try:
-                        exc = fut.exception()
-                    except FutureCancelledError as err:
-                        exc = err
-                    fut.release()
+                    exc = res if isinstance(res, BaseException) else None
+                    if exc is None:
+                        try:
+                            exc = fut.exception()
+                        except FutureCancelledError as err:
+                            exc = err
                     if not isinstance(exc, (KilledWorker, FutureCancelledError)):
                         raise FtcClusterError(f"runs {batch[0]}..{batch[-1]}: "
                                               f"{type(exc).__name__}: {exc}") from exc
