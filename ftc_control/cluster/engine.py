@@ -17,8 +17,9 @@ Why batches, and how big. The scheduler spends a fraction of a millisecond on ea
 it the bottleneck of a large cluster, and a million tasks at once would fill its memory.
 So :meth:`map` keeps at most ``window`` (2 per worker thread) batches in flight, and sizes
 each batch from the run times measured so far to take about ``task_seconds`` (1 s by
-default): the first wave is one run per task, and near the end batches shrink so that every
-worker stays busy to the last run.
+default), or longer on a large cluster so that it asks at most :data:`MAX_TASK_RATE` tasks
+per second of the scheduler: the first wave is one run per task, and near the end batches
+shrink so that every worker stays busy to the last run.
 
 Nothing lost, nothing counted twice: a worker that dies takes its tasks with it; the
 scheduler gives them to other workers (and so does :meth:`map` if the scheduler gives up on
@@ -45,18 +46,24 @@ CONNECT_TIMEOUT = 5.0
 NO_WORKER_TIMEOUT = 60.0
 #: Times a batch is submitted again after its task was lost with its worker.
 RETRIES = 5
+#: Tasks per second the engine plans to ask of the scheduler at most: a fifth of the
+#: ~1,000/s that Dask's documentation gives (about 1 ms of overhead per task), so that a
+#: large cluster's batches grow with it (docs/sweeps.md).
+MAX_TASK_RATE = 200.0
 
 
 class Runnable(Protocol):
     """What :meth:`Engine.map` runs: numbered runs, each a function of its index."""
 
-    key: str
+    @property
+    def key(self) -> str:  # pragma: no cover
+        ...
 
     def run(self, index: int, cache: MutableMapping[Any, Any]) -> Any:  # pragma: no cover
         ...
 
 
-class _Lru(OrderedDict):  # type: ignore[type-arg]
+class _Lru(OrderedDict):
     """A bounded cache: the oldest entry goes when a new one would exceed ``size``."""
 
     def __init__(self, size: int) -> None:
@@ -164,7 +171,7 @@ class Engine:
         else:
             n = workers or os.cpu_count() or 1
             self.cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
-                                        dashboard_address=None, silence_logs=logging.ERROR)
+                                        dashboard_address=":0", silence_logs=logging.ERROR)
             self.client = Client(self.cluster, set_as_default=False)
             self.description = f"local Dask cluster, {n} worker processes"
 
@@ -238,7 +245,10 @@ class Engine:
                     if per_run is None:
                         size = 1
                     else:
-                        size = int(max(1, min(max_batch, task_seconds / max(per_run, 1e-6))))
+                        # each task about task_seconds of work, and no more than
+                        # MAX_TASK_RATE tasks per second over the whole cluster
+                        secs = max(task_seconds, threads / MAX_TASK_RATE)
+                        size = int(max(1, min(max_batch, secs / max(per_run, 1e-6))))
                         size = min(size, max(1, math.ceil(len(todo) / (2 * threads))))
                     batch = [todo.popleft() for _ in range(min(size, len(todo)))]
                     stats.largest_batch = max(stats.largest_batch, len(batch))

@@ -66,7 +66,9 @@ class Axis:
 
 def split_values(text: str) -> list[str]:
     """``0.7,0.8`` -> ``['0.7', '0.8']``; commas inside ``[...]`` stay (``[1.0,2.0],[3.0,4.0]``)."""
-    out, depth, cur = [], 0, []
+    out: list[str] = []
+    cur: list[str] = []
+    depth = 0
     for ch in text:
         if ch in "[{":
             depth += 1
