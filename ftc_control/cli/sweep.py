@@ -273,6 +273,10 @@ def run(args: argparse.Namespace) -> int:
             progress(done / study.total, progress_text(done, failed, study.total, 0, 0.0))
             try:
                 stats = engine.map(study, todo, on_batch, task_seconds=args.task_seconds)
+            except KeyboardInterrupt:
+                print(f"\nftc sweep: {done} of {study.total} runs are in {out / RUNS}; the "
+                      f"same command with --resume computes the rest", file=sys.stderr)
+                raise
             finally:
                 rfile.close()
     wall = time.monotonic() - t_start

@@ -32,6 +32,8 @@ from __future__ import annotations
 import logging
 import math
 import os
+import signal
+import threading
 import time
 import uuid
 from collections import OrderedDict, deque
@@ -170,8 +172,17 @@ class Engine:
             self.description = f"Dask scheduler {address}"
         else:
             n = workers or os.cpu_count() or 1
-            self.cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
-                                        dashboard_address=":0", silence_logs=logging.ERROR)
+            # the workers ignore SIGINT (a terminal's Ctrl-C reaches the whole process group):
+            # this client stops, keeps its rows and closes the cluster, without a traceback
+            # from every worker; a disposition of SIG_IGN survives the spawn's exec
+            main = threading.current_thread() is threading.main_thread()
+            old = signal.signal(signal.SIGINT, signal.SIG_IGN) if main else None
+            try:
+                self.cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
+                                            dashboard_address=":0", silence_logs=logging.ERROR)
+            finally:
+                if main:
+                    signal.signal(signal.SIGINT, old)
             self.client = Client(self.cluster, set_as_default=False)
             self.description = f"local Dask cluster, {n} worker processes"
 
