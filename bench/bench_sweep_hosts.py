@@ -14,9 +14,10 @@ Everything between them crosses the veth links (TCP).
     the same study on 1 worker and on 2 workers, interleaved (1, 2, 1, 2, ...), the rate
     from each sweep's engine (runs / wall of its map, the cluster up and every worker warm:
     ``engine.warm`` run on each, so that a new worker's imports and kernel loading are not
-    in the window): the ratio of
-    the medians, target >= 1.8x. The machine's two cores are shared with other work
-    (the load average is printed), which the ratio cannot separate out.
+    in the window): the ratio of the medians, target >= 1.8x. The machine's two cores are
+    shared with other work (the load average is printed); each worker's CPU time over the
+    wall time says what share of a core it got, and the rate per core obtained (rate /
+    share) separates that out.
 
 Needs root (network namespaces); the namespaces (``w25-<net>-*``) and their veth links are
 removed at exit.
@@ -166,6 +167,7 @@ def rate_case(h: Hosts, tmp: Path, total: int, duration: float, rounds: int
               ) -> dict[str, Any]:
     c = Cluster(h, tmp)
     rates: dict[int, list[float]] = {1: [], 2: []}
+    shares: dict[int, list[float]] = {1: [], 2: []}
     loads = []
     try:
         c.worker("w1")
@@ -186,8 +188,10 @@ def rate_case(h: Hosts, tmp: Path, total: int, duration: float, rounds: int
                     raise RuntimeError(err[-2000:])
                 eng = json.loads((out / "sweep.json").read_text())["engine"]
                 rates[n].append(eng["runs"] / eng["wall_s"])
-                print(f"  round {r}: {n} worker(s): {rates[n][-1]:.1f} runs/s "
-                      f"(load average {loads[-1]:.1f})", flush=True)
+                shares[n].append(eng["cpu_s"] / (eng["wall_s"] * n))
+                print(f"  round {r}: {n} worker(s): {rates[n][-1]:.1f} runs/s, each worker "
+                      f"got {100 * shares[n][-1]:.0f} % of a core (load average "
+                      f"{loads[-1]:.1f})", flush=True)
     finally:
         c.close()
     ratio = median(rates[2]) / median(rates[1])
@@ -195,6 +199,11 @@ def rate_case(h: Hosts, tmp: Path, total: int, duration: float, rounds: int
             "rates_1_worker": [round(x, 2) for x in rates[1]],
             "rates_2_workers": [round(x, 2) for x in rates[2]],
             "ratio_of_medians": round(ratio, 3), "target": 1.8,
+            "core_share_1_worker": [round(x, 3) for x in shares[1]],
+            "core_share_2_workers": [round(x, 3) for x in shares[2]],
+            "ratio_per_core_obtained": round(
+                median([r / s for r, s in zip(rates[2], shares[2])])
+                / median([r / s for r, s in zip(rates[1], shares[1])]), 3),
             "met": ratio >= 1.8, "load_average_1min": [round(x, 1) for x in loads]}
 
 

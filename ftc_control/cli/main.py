@@ -3,6 +3,7 @@
 Sub-commands: ``demo`` (the live ROS graph), ``sim`` (the same scenario offline), ``report``
 (figures and metrics from a bag), ``observe`` (the velocity observer over a recorded log),
 ``tune`` (gains from the paper's conditions), ``montecarlo`` (robustness over drawn plants),
+``sweep`` (runs over a grid of parameters, on Dask: local or a cluster),
 ``tune-observer`` (observer gains from a log's positions), ``identify`` (a model from a
 log with torques), ``send-trajectory`` (a trajectory to a running controller) and ``bag
 info``. Each sub-command lives in its own module with ``register(subparsers)``; modules

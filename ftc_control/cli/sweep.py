@@ -15,6 +15,7 @@ import io
 import json
 import os
 import sys
+import textwrap
 import time
 from pathlib import Path
 from typing import Any, Sequence
@@ -34,27 +35,30 @@ def register(sub: Any) -> None:
     """Add ``sweep`` to the ``ftc`` sub-commands."""
     p = sub.add_parser(
         "sweep", help="closed-loop runs over a grid of parameters (Dask: local or a cluster)",
-        description="Run the scenario of FILE at every point of a grid of node parameters "
+        description=textwrap.fill(
+                    "Run the scenario of FILE at every point of a grid of node parameters "
                     "(each point optionally over N Monte Carlo plants, with ftc montecarlo's "
                     "ranges), on an in-process Dask LocalCluster (one worker process per core) "
                     "or on a running Dask cluster (--scheduler). DIR/runs.csv gets one row per "
                     "run as results arrive; at the end DIR/sweep.json, DIR/summary.md (the "
                     "best point under the constraint) and heatmaps of the tracking error and "
-                    "the torque variation (worst case and median per point).",
+                    "the torque variation (worst case and median per point).", 88),
         epilog="examples:\n"
                "  ftc sweep --params config/oftc1.yaml --grid ftc_controller:alpha=0.6,0.7,0.8 "
                "--grid rate_hz=500.0,1000.0 --runs 20 --duration 3 --output runs/sweep\n"
                "  ftc sweep --params config/oftc1.yaml --grid grid.yaml --scheduler "
                "tcp://10.0.0.5:8786 --output runs/sweep\n"
                "  (Ctrl-C, then the same command with --resume: only the missing runs)\n\n"
-               "--grid takes [NODE:]NAME=V1,V2,... (names as --set takes them: NAME alone sets "
-               "it in every node that has it; values are YAML: 0.7, [50.0, 60.0], sat) or a "
-               "YAML file {\"[NODE:]NAME\": [V1, V2, ...], ...}. Run k is grid point k // N "
-               "(the first axis varies slowest) and plant j = k % N, drawn from (SEED, j) as "
-               "ftc montecarlo draws its run j: a run's result depends on its index alone.\n"
-               "A cluster: 'dask scheduler' on one host, 'dask worker tcp://HOST:8786 "
-               "--nthreads 1 --nworkers K' on each worker host (with this package installed; "
-               "URDF files at the same paths).",
+               + textwrap.fill(
+                   "--grid takes [NODE:]NAME=V1,V2,... (names as --set takes them: NAME alone "
+                   "sets it in every node that has it; values are YAML: 0.7, [50.0, 60.0], "
+                   "sat) or a YAML file {\"[NODE:]NAME\": [V1, V2, ...], ...}. Run k is grid "
+                   "point k // N (the first axis varies slowest) and plant j = k % N, drawn "
+                   "from (SEED, j) as ftc montecarlo draws its run j: a run's result depends "
+                   "on its index alone.", 88) + "\n\n" + textwrap.fill(
+                   "A cluster: 'dask scheduler' on one host, 'dask worker tcp://HOST:8786 "
+                   "--nthreads 1 --nworkers K' on each worker host (with this package "
+                   "installed; URDF files at the same paths). docs/sweeps.md has more.", 88),
         formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--params", required=True, metavar="FILE", help="scenario params file")
     p.add_argument("--grid", action="append", required=True, metavar="[NODE:]NAME=V1,V2,...",
@@ -80,8 +84,9 @@ def register(sub: Any) -> None:
                    help="continue the study in DIR: compute only the runs missing from "
                         "DIR/runs.csv (refused if DIR holds another study)")
     p.add_argument("--objective", default="rms_tracking_error_rad", choices=sw.METRICS,
+                   metavar="METRIC",
                    help="the best point has the least worst case of this (default: "
-                        "rms_tracking_error_rad)")
+                        "rms_tracking_error_rad; or " + ", ".join(sw.METRICS[1:]) + ")")
     p.add_argument("--constraint", action="append", default=[], metavar="METRIC<=VALUE",
                    help="... among the points whose worst case meets this, and whose runs "
                         "are all ok (repeatable), e.g. torque_total_variation_nm<=2000")

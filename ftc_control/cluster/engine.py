@@ -88,16 +88,18 @@ class _Lru(OrderedDict):
 _CACHES: "OrderedDict[str, _Lru]" = OrderedDict()
 
 
-def run_batch(study: Runnable, indices: Sequence[int]) -> tuple[list[tuple[int, Any]], float]:
-    """The task a worker runs: ``([(index, result), ...], seconds)``."""
+def run_batch(study: Runnable, indices: Sequence[int]
+              ) -> tuple[list[tuple[int, Any]], float, float]:
+    """The task a worker runs: ``([(index, result), ...], seconds, CPU seconds)``."""
     cache = _CACHES.get(study.key)
     if cache is None:
         cache = _CACHES[study.key] = _Lru(512)
         while len(_CACHES) > 4:
             _CACHES.popitem(last=False)
     t0 = time.perf_counter()
+    c0 = time.process_time()
     out = [(int(i), study.run(int(i), cache)) for i in indices]
-    return out, time.perf_counter() - t0
+    return out, time.perf_counter() - t0, time.process_time() - c0
 
 
 def warm() -> bool:
@@ -118,6 +120,7 @@ class MapStats:
     tasks: int = 0
     resubmitted: int = 0
     compute_s: float = 0.0          #: the runs' own time, summed over the workers
+    cpu_s: float = 0.0              #: the CPU time the workers spent on them
     wall_s: float = 0.0
     largest_batch: int = 0
     bytes_in: int = 0               #: pickled size of one task's study (sent with each task)
@@ -285,7 +288,8 @@ class Engine:
                 for fut, res in done:
                     batch, attempt = inflight.pop(fut)
                     if fut.status == "finished":
-                        rows, secs = res
+                        rows, secs, cpu = res
+                        stats.cpu_s += cpu
                         fresh = [(i, r) for i, r in rows if i not in seen]
                         seen.update(i for i, _ in fresh)
                         stats.runs += len(fresh)

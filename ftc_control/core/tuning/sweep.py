@@ -304,7 +304,7 @@ class Study:
         else:
             reason, metrics = self._simulate(sc, j)
         row["status"] = "ok" if metrics is not None else "failed"
-        row["reason"] = reason
+        row["reason"] = " ".join(reason.split())     # one line: runs.csv is read by lines
         for jn in self.joints:
             for m in METRICS:
                 row[f"{jn}.{m}"] = None if metrics is None else metrics["joints"][jn][m]
