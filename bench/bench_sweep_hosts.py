@@ -15,9 +15,10 @@ Everything between them crosses the veth links (TCP).
     from each sweep's engine (runs / wall of its map, the cluster up and every worker warm:
     ``engine.warm`` run on each, so that a new worker's imports and kernel loading are not
     in the window): the ratio of the medians, target >= 1.8x. The machine's two cores are
-    shared with other work (the load average is printed); each worker's CPU time over the
-    wall time says what share of a core it got, and the rate per core obtained (rate /
-    share) separates that out.
+    shared with other work (the load average is printed). Per worker, the time inside tasks
+    over the wall time (busy: what the scheduler and the client leave idle) and its CPU time
+    over the wall time (the share of a core it got: what the other work takes) say where
+    a shortfall comes from; the rate per core obtained (rate / share) separates the load out.
 
 Needs root (network namespaces); the namespaces (``w25-<net>-*``) and their veth links are
 removed at exit.
@@ -168,6 +169,7 @@ def rate_case(h: Hosts, tmp: Path, total: int, duration: float, rounds: int
     c = Cluster(h, tmp)
     rates: dict[int, list[float]] = {1: [], 2: []}
     shares: dict[int, list[float]] = {1: [], 2: []}
+    busy: dict[int, list[float]] = {1: [], 2: []}
     loads = []
     try:
         c.worker("w1")
@@ -189,9 +191,11 @@ def rate_case(h: Hosts, tmp: Path, total: int, duration: float, rounds: int
                 eng = json.loads((out / "sweep.json").read_text())["engine"]
                 rates[n].append(eng["runs"] / eng["wall_s"])
                 shares[n].append(eng["cpu_s"] / (eng["wall_s"] * n))
+                busy[n].append(eng["compute_s"] / (eng["wall_s"] * n))
                 print(f"  round {r}: {n} worker(s): {rates[n][-1]:.1f} runs/s, each worker "
-                      f"got {100 * shares[n][-1]:.0f} % of a core (load average "
-                      f"{loads[-1]:.1f})", flush=True)
+                      f"inside a task {100 * busy[n][-1]:.0f} % of the time and on a core "
+                      f"{100 * shares[n][-1]:.0f} % (load average {loads[-1]:.1f})",
+                      flush=True)
     finally:
         c.close()
     ratio = median(rates[2]) / median(rates[1])
@@ -199,6 +203,8 @@ def rate_case(h: Hosts, tmp: Path, total: int, duration: float, rounds: int
             "rates_1_worker": [round(x, 2) for x in rates[1]],
             "rates_2_workers": [round(x, 2) for x in rates[2]],
             "ratio_of_medians": round(ratio, 3), "target": 1.8,
+            "busy_1_worker": [round(x, 3) for x in busy[1]],
+            "busy_2_workers": [round(x, 3) for x in busy[2]],
             "core_share_1_worker": [round(x, 3) for x in shares[1]],
             "core_share_2_workers": [round(x, 3) for x in shares[2]],
             "ratio_per_core_obtained": round(
