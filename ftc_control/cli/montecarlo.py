@@ -145,16 +145,20 @@ def run(args: argparse.Namespace) -> int:
         progress = Progress(f"ftc montecarlo ({study.total} runs, {engine.description})",
                             enabled=not args.quiet)
         t0 = time.monotonic()
-        done = 0
+        done = diverged = 0
 
         def on_batch(batch: list[tuple[int, dict[str, Any]]]) -> None:
-            nonlocal done
+            nonlocal done, diverged
             for i, res in batch:
                 k, v = divmod(i, nver)
                 results[v][k] = res
+                diverged += bool(res["diverged"])
             done += len(batch)
             el = time.monotonic() - t0
-            progress(done / study.total, f"{done}/{study.total} runs, {done / el:.1f} runs/s")
+            rate = done / el if el > 0 else 0.0
+            left = f"{(study.total - done) / rate:.0f} s left" if rate > 0 else "? left"
+            progress(done / study.total, f"{done}/{study.total} runs, {diverged} diverged, "
+                                         f"{rate:.1f} runs/s, {left}")
 
         progress(0.0)
         engine.map(study, range(study.total), on_batch)

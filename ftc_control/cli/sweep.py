@@ -18,7 +18,7 @@ import sys
 import textwrap
 import time
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any, Iterator, Sequence
 
 from ftc_control.cli.progress import Progress
 from ftc_control.core.simulation.scenario import (apply_overrides, node_values, parse_scenario,
@@ -292,31 +292,43 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
-def read_rows(path: Path) -> list[dict[str, str]]:
-    """runs.csv as dicts of strings."""
+def read_rows(path: Path) -> Iterator[dict[str, str]]:
+    """runs.csv as dicts of strings, one at a time."""
     with path.open(newline="") as fh:
-        return list(csv.DictReader(fh))
+        yield from csv.DictReader(fh)
 
 
 def finish(out: Path, study: sw.Study, args: argparse.Namespace,
            constraints: list[sw.Constraint], axes: tuple[int, ...], wall: float,
            stats: Any) -> list[Path]:
-    """Sort runs.csv by run, check that every run is there once, then the summary files."""
+    """Sort runs.csv by run, check that every run is there once, then the summary files.
+
+    The rows are sorted as lines (a row is one line: reasons are made one line), and read
+    as a stream for the figures, so that a study of 10^6 runs holds its lines, not a million
+    dicts.
+    """
     from ftc_control.report import sweep as figs
 
     cpath = out / RUNS
-    cols = study.columns()
-    rows = read_rows(cpath)
-    by_run: dict[int, dict[str, str]] = {}
-    for r in rows:
-        by_run.setdefault(int(r["run"]), r)
+    lines = cpath.read_text().split("\n")
+    header = lines[0]
+    by_run: dict[int, str] = {}
+    for line in lines[1:]:
+        if line:
+            by_run.setdefault(int(line.split(",", 1)[0]), line)
+    del lines
     missing = [k for k in range(study.total) if k not in by_run]
     if missing or len(by_run) != study.total:
         raise FtcParameterError("runs.csv", f"{len(missing)} runs missing (first "
                                             f"{missing[:5]}); run again with --resume")
-    ordered = [by_run[k] for k in range(study.total)]
-    _write_rows(cpath, cols, [[r[c] for c in cols] for r in ordered])
-    points = sw.per_point(study, ordered)
+    tmp = cpath.with_suffix(".csv.tmp")
+    with tmp.open("w") as fh:
+        fh.write(header + "\n")
+        for k in range(study.total):
+            fh.write(by_run[k] + "\n")
+    os.replace(tmp, cpath)
+    del by_run
+    points = sw.per_point(study, read_rows(cpath))
     best, ranked = sw.best_point(points, args.objective, constraints)
     doc = {"key": study.key, "total": study.total, "complete": True, "wall_s": wall,
            "engine": None if stats is None else vars(stats),
@@ -326,5 +338,5 @@ def finish(out: Path, study: sw.Study, args: argparse.Namespace,
     (out / "summary.md").write_text(figs.summary_markdown(
         study, points, args.objective, constraints, best, ranked, str(args.params)))
     files = [cpath, out / "sweep.json", out / "summary.md"]
-    files += figs.heatmaps(out, study, ordered, axes)
+    files += figs.heatmaps(out, study, lambda: read_rows(cpath), axes)
     return files

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
-from typing import Any, Mapping, Sequence
+from typing import Any, Callable, Iterable, Mapping, Sequence
 
 import numpy as np
 
@@ -39,7 +39,7 @@ def axes_of(study: Study, names: Sequence[str] | None) -> tuple[int, ...]:
     return tuple(out)
 
 
-def cells(study: Study, rows: Sequence[Mapping[str, Any]], axes: tuple[int, ...], metric: str
+def cells(study: Study, rows: Iterable[Mapping[str, Any]], axes: tuple[int, ...], metric: str
           ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(worst, median, failed count) per cell, shape (values of axis 0, values of axis 1)."""
     shape = tuple(study.shape[a] for a in axes) + ((1,) if len(axes) == 1 else ())
@@ -62,9 +62,10 @@ def cells(study: Study, rows: Sequence[Mapping[str, Any]], axes: tuple[int, ...]
     return worst, median, failed
 
 
-def heatmaps(out: Path, study: Study, rows: Sequence[Mapping[str, Any]],
+def heatmaps(out: Path, study: Study, rows: Callable[[], Iterable[Mapping[str, Any]]],
              axes: tuple[int, ...]) -> list[Path]:
-    """One PNG per metric of :data:`FIGURES`: worst case and median side by side."""
+    """One PNG per metric of :data:`FIGURES`: worst case and median side by side;
+    ``rows()`` gives the runs (a fresh stream per figure)."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -74,7 +75,7 @@ def heatmaps(out: Path, study: Study, rows: Sequence[Mapping[str, Any]],
     ax0 = study.axes[axes[0]]
     ax1 = study.axes[axes[1]] if len(axes) == 2 else None
     for metric, unit, name in FIGURES:
-        worst, median, failed = cells(study, rows, axes, metric)
+        worst, median, failed = cells(study, rows(), axes, metric)
         fig, panels = plt.subplots(1, 2, figsize=(11.0, 4.6))
         fin = np.concatenate([worst[np.isfinite(worst)], median[np.isfinite(median)]])
         pos = fin[fin > 0]

@@ -389,27 +389,38 @@ def per_point(study: Study, rows: Iterable[Mapping[str, Any]]) -> list[dict[str,
     """Per grid point: its values, runs ok and failed, and per metric (the worst joint of each
     run) the worst case (max over the point's runs) and the median.
 
-    ``rows`` may be runs.csv's (strings) or :meth:`Study.run`'s. A settling time that is
+    ``rows`` may be runs.csv's (strings) or :meth:`Study.run`'s, and is read once (a
+    stream: only the worst-joint figures of each run are kept). A settling time that is
     missing (not settled) counts as +inf.
     """
-    groups: dict[int, list[Mapping[str, Any]]] = {}
+    runs = [0] * study.points
+    ok = [0] * study.points
+    reasons: list[set[str]] = [set() for _ in range(study.points)]
+    vals: dict[str, list[list[float]]] = {m: [[] for _ in range(study.points)]
+                                          for m in METRICS}
     for r in rows:
-        groups.setdefault(int(r["run"]) // study.per_point, []).append(r)
+        p = int(r["run"]) // study.per_point
+        runs[p] += 1
+        if r["status"] != "ok":
+            if len(reasons[p]) < 3:
+                reasons[p].add(str(r["reason"]))
+            continue
+        ok[p] += 1
+        for m in METRICS:
+            vals[m][p].append(_worst_joint(r, study.joints, m))
     out = []
     for p in range(study.points):
         idx = tuple(int(i) for i in np.unravel_index(p, study.shape))
-        rs = groups.get(p, [])
-        ok = [r for r in rs if r["status"] == "ok"]
         entry: dict[str, Any] = {
             "point": p, "index": list(idx),
             "values": {a.label: a.values[i] for a, i in zip(study.axes, idx)},
-            "runs": len(rs), "ok": len(ok), "failed": len(rs) - len(ok),
-            "reasons": sorted({str(r["reason"]) for r in rs if r["status"] != "ok"})[:3]}
+            "runs": runs[p], "ok": ok[p], "failed": runs[p] - ok[p],
+            "reasons": sorted(reasons[p])}
         for m in METRICS:
-            vals = np.array([_worst_joint(r, study.joints, m) for r in ok], dtype=float)
+            v = np.array(vals[m][p], dtype=float)
             if m == "settling_time_s":
-                vals = np.where(np.isnan(vals), math.inf, vals)
-            fin = vals[~np.isnan(vals)]
+                v = np.where(np.isnan(v), math.inf, v)
+            fin = v[~np.isnan(v)]
             entry[m] = {"worst": float(fin.max()) if fin.size else None,
                         "median": float(np.median(fin)) if fin.size else None}
         out.append(entry)
