@@ -76,7 +76,7 @@ def heatmaps(out: Path, study: Study, rows: Callable[[], Iterable[Mapping[str, A
     ax1 = study.axes[axes[1]] if len(axes) == 2 else None
     for metric, unit, name in FIGURES:
         worst, median, failed = cells(study, rows(), axes, metric)
-        fig, panels = plt.subplots(1, 2, figsize=(11.0, 4.6))
+        fig, panels = plt.subplots(1, 2, figsize=(12.0, 4.6))
         fin = np.concatenate([worst[np.isfinite(worst)], median[np.isfinite(median)]])
         pos = fin[fin > 0]
         norm = LogNorm(vmin=float(pos.min()), vmax=float(max(pos.max(), pos.min() * 1.0001))) \
@@ -106,7 +106,7 @@ def heatmaps(out: Path, study: Study, rows: Callable[[], Iterable[Mapping[str, A
             fig.colorbar(img, ax=panel, shrink=0.85, label=unit)
         fig.suptitle(f"{unit}, worst joint of each run; {study.total} runs "
                      f"({study.per_point} per point)", fontsize=10)
-        fig.subplots_adjust(left=0.12, right=0.97, bottom=0.2, top=0.86, wspace=0.35)
+        fig.subplots_adjust(left=0.1, right=0.93, bottom=0.2, top=0.86, wspace=0.45)
         path = out / f"{name}.png"
         fig.savefig(path, dpi=110)
         plt.close(fig)
