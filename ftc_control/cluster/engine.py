@@ -2,7 +2,8 @@
 
 :class:`Engine` opens a Dask ``Client``: with no scheduler address, on an in-process
 ``LocalCluster`` of ``workers`` single-threaded worker processes (one per core by default;
-the closed loop holds the GIL, so processes, not threads); with one (``tcp://host:8786``),
+the closed loop holds the GIL, so processes, not threads; forked, after the closed loop's
+kernels are loaded here); with one (``tcp://host:8786``),
 on a running cluster (``dask scheduler`` and ``dask worker`` on other hosts, each with this
 package installed at the same version). :meth:`Engine.map` runs a study's numbered runs
 there, in batches, and hands each batch's results to the caller as it arrives.
@@ -178,11 +179,23 @@ class Engine:
             # the workers ignore SIGINT (a terminal's Ctrl-C reaches the whole process group):
             # this client stops, keeps its rows and closes the cluster, without a traceback
             # from every worker; a disposition of SIG_IGN survives the spawn's exec
+            # workers forked from this process, with the closed loop's kernels loaded first,
+            # start in about 1 s and answer at once; spawned ones (Dask's default) import
+            # the package and load numba's cache again: 5-6 s to start, 2-6 s to the first
+            # result here (2 workers, a loaded machine)
+            import dask
+            import multiprocessing
+
+            method = "fork" if "fork" in multiprocessing.get_all_start_methods() else "spawn"
+            if method == "fork":
+                warm()
             main = threading.current_thread() is threading.main_thread()
             old = signal.signal(signal.SIGINT, signal.SIG_IGN) if main else None
             try:
-                self.cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
-                                            dashboard_address=":0", silence_logs=logging.ERROR)
+                with dask.config.set({"distributed.worker.multiprocessing-method": method}):
+                    self.cluster = LocalCluster(n_workers=n, threads_per_worker=1,
+                                                processes=True, dashboard_address=":0",
+                                                silence_logs=logging.ERROR)
             finally:
                 if main:
                     signal.signal(signal.SIGINT, old)
