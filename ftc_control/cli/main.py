@@ -3,6 +3,7 @@
 Sub-commands: ``demo`` (the live ROS graph), ``sim`` (the same scenario offline), ``report``
 (figures and metrics from a bag), ``observe`` (the velocity observer over a recorded log),
 ``tune`` (gains from the paper's conditions), ``montecarlo`` (robustness over drawn plants),
+``sweep`` (runs over a grid of parameters, on Dask: local or a cluster),
 ``tune-observer`` (observer gains from a log's positions), ``identify`` (a model from a
 log with torques), ``send-trajectory`` (a trajectory to a running controller), ``view`` (a
 Foxglove WebSocket server of the live topics), ``bag info`` and ``bag add-tf``. Each sub-command lives in its own module with ``register(subparsers)``; modules
@@ -30,6 +31,7 @@ _COMMANDS = (
     ("observe", "ftc_control.cli.observe"),
     ("tune", "ftc_control.cli.tune"),
     ("montecarlo", "ftc_control.cli.montecarlo"),
+    ("sweep", "ftc_control.cli.sweep"),
     ("tune-observer", "ftc_control.cli.tune_observer"),
     ("identify", "ftc_control.cli.identify"),
     ("send-trajectory", "ftc_control.cli.send_trajectory"),
