@@ -1134,90 +1134,149 @@ def choose_cutoff(model: Any, base: BaseParameters, prior: Parameters, t: Any, q
     FtcInputError
         A log too short to choose (no candidate leaves held-out instants in every block).
     """
-    from scipy.signal import butter
-
     if not (isinstance(folds, int) and folds >= 2):
         raise FtcParameterError("folds", f"expected an integer >= 2, got {folds!r}")
     spec = FilterSpec() if spec is None else spec
     pcs = _pieces(t, q, tau, v, reset, spec.rate_hz)
-    rate, n = pcs.rate, pcs.n
+    rate = pcs.rate
     refine = candidates is None
     cands = (cutoff_candidates(rate, max(pcs.span, default=0.0)) if refine
              else np.sort(np.asarray(candidates, dtype=float).reshape(-1)))
     for c in cands:
         _check_cutoff(float(c), rate)
-    # the held-out instants: inside the widest transient (the lowest cutoff's), common to all
-    e_max = _edge(float(cands[0]), rate)
-    lens = [tu.size for tu in pcs.tu]
-    inner = sum(m - 2 * e_max for m in lens if m > 2 * e_max + 8)
-    if inner < 4 * folds:
-        raise FtcInputError(f"the log's pieces are too short to validate a cutoff of "
-                            f"{cands[0]:g} Hz ({2 * e_max / rate:.3g} s of transient each)")
-    offset = np.cumsum([0] + lens[:-1])       # each piece's position in the joined log
-    fine_idx = [np.arange(e_max, m - e_max) if m > 2 * e_max + 8 else np.arange(0)
-                for m in lens]
-    fine_pos = np.concatenate([offset[r] + i for r, i in enumerate(fine_idx)])
-    mf = fine_pos.size
-    fine_block = np.minimum((np.arange(mf) * folds) // mf, folds - 1)
-    spans = [(fine_pos[fine_block == k].min(), fine_pos[fine_block == k].max())
-             for k in range(folds)]
-    stride = max(1, int(math.ceil(mf / (0.5 * samples))))
-    coarse = np.zeros(mf, bool)
-    coarse[::stride] = True
-    tau_fine = np.concatenate([pcs.tau[r][i] for r, i in enumerate(fine_idx)])
-    nb = prior.inertial.shape[0]
-    k10 = 10 * nb
-    x0 = prior.vector()
-    p = x0.size
-    free = np.ones(p, bool)
-    if not with_offset:
-        free[k10 + 3 * n:] = False
-    inertial_scales = np.concatenate([_prior_scales(pi) for pi in prior.inertial])
+    val = _Validation(model, base, prior, pcs, spec, float(cands[0]), folds, prior_weight,
+                      with_offset, samples)
+    own, fits = val.own, val.fits
+    steps = len(cands) + (3 if refine else 1)
+    rising = 0
+    for i, c in enumerate(cands):
+        val.evaluate(float(c))
+        if progress is not None:
+            progress((i + 1) / steps)
+        # above the band the noise only grows: stop after two candidates at twice the best
+        own_rms = {k: float(np.sqrt(np.mean(r ** 2))) for k, r in own.items()}
+        rising = rising + 1 if own_rms[float(c)] > 2.0 * min(own_rms.values()) and \
+            float(c) > min(own_rms, key=lambda k: own_rms[k]) else 0
+        if refine and rising >= 2:
+            break
+    pooled = {c: float(np.sqrt(np.mean(r ** 2))) for c, r in own.items()}
+    c_pred = min(pooled, key=lambda c: pooled[c])
+    Wp = val.stack(val.filtered(c_pred), val.fine_idx, True)[0]
+    common: dict[float, np.ndarray] = {
+        c: val.held_out_rms(Wp, val.tau_fine, val.fine_block, xs) for c, xs in fits.items()}
+    if progress is not None:
+        progress((len(cands) + 1) / steps)
+    if refine:
+        keys = sorted(common)
+        sc = [float(np.sqrt(np.mean(common[c] ** 2))) for c in keys]
+        b = int(np.argmin(sc))
+        for j in (b - 1, b + 1):
+            if 0 <= j < len(keys):
+                mid = float(f"{math.sqrt(keys[b] * keys[j]):.2g}")
+                if mid not in fits:
+                    val.evaluate(mid)
+                    common[mid] = val.held_out_rms(Wp, val.tau_fine, val.fine_block, fits[mid])
+        if progress is not None:
+            progress(1.0)
+    keys = sorted(common)
+    by_joint = np.array([common[c] for c in keys])
+    score = np.sqrt(np.mean(by_joint ** 2, axis=1))
+    score_own = np.array([np.sqrt(np.mean(own[c] ** 2)) for c in keys])
+    best = float(keys[int(np.argmin(score))])
+    return CutoffChoice(best, float(min(rate, 5.0 * best)), np.array(keys), score, by_joint,
+                        score_own, float(c_pred), folds, int(val.mf), float(rate))
 
-    empty = np.zeros((0, n))
 
-    def filtered(c: float) -> list[tuple[np.ndarray, ...]]:
+class _Validation:
+    """The blocked validation of :func:`choose_cutoff`: the held-out instants and blocks
+    (common to every candidate), the training instants and the fold fits per candidate."""
+
+    def __init__(self, model: Any, base: BaseParameters, prior: Parameters, pcs: Any,
+                 spec: FilterSpec, lowest: float, folds: int, prior_weight: float,
+                 with_offset: bool, samples: int) -> None:
+        self.model, self.base, self.pcs, self.spec = model, base, pcs, spec
+        self.folds, self.prior_weight, self.samples = folds, prior_weight, samples
+        rate, n = pcs.rate, pcs.n
+        self.rate, self.n = rate, n
+        # the held-out instants: inside the widest transient (the lowest cutoff's)
+        e_max = _edge(lowest, rate)
+        lens = [tu.size for tu in pcs.tu]
+        self.lens = lens
+        inner = sum(m - 2 * e_max for m in lens if m > 2 * e_max + 8)
+        if inner < 4 * folds:
+            raise FtcInputError(f"the log's pieces are too short to validate a cutoff of "
+                                f"{lowest:g} Hz ({2 * e_max / rate:.3g} s of transient each)")
+        self.offset = np.cumsum([0] + lens[:-1])       # each piece's place in the joined log
+        self.fine_idx = [np.arange(e_max, m - e_max) if m > 2 * e_max + 8 else np.arange(0)
+                         for m in lens]
+        fine_pos = np.concatenate([self.offset[r] + i for r, i in enumerate(self.fine_idx)])
+        mf = self.mf = fine_pos.size
+        self.fine_block = np.minimum((np.arange(mf) * folds) // mf, folds - 1)
+        self.spans = [(fine_pos[self.fine_block == k].min(), fine_pos[self.fine_block == k].max())
+                      for k in range(folds)]
+        stride = max(1, int(math.ceil(mf / (0.5 * samples))))
+        self.coarse = np.zeros(mf, bool)
+        self.coarse[::stride] = True
+        self.tau_fine = np.concatenate([pcs.tau[r][i] for r, i in enumerate(self.fine_idx)])
+        k10 = 10 * prior.inertial.shape[0]
+        self.x0 = prior.vector()
+        self.p = self.x0.size
+        self.free = np.ones(self.p, bool)
+        if not with_offset:
+            self.free[k10 + 3 * n:] = False
+        self.inertial_scales = np.concatenate([_prior_scales(pi) for pi in prior.inertial])
+        self.empty = np.zeros((0, n))
+        self.coarse_sel = [i[self.coarse[o:o + i.size]] for i, o in
+                           zip(self.fine_idx, np.cumsum([0] + [i.size
+                                                            for i in self.fine_idx[:-1]]))]
+        self.fits: dict[float, np.ndarray] = {}
+        self.own: dict[float, np.ndarray] = {}
+
+    def filtered(self, c: float) -> list[tuple[np.ndarray, ...]]:
         """Every piece filtered at ``c``; those too short for its transient left empty."""
-        sos = butter(spec.order, c / (0.5 * rate), output="sos")
-        edge = _edge(c, rate)
-        return [_filter_piece(pcs, r, sos, spec.velocity_zero) if m > 2 * edge + 8
-                else (empty,) * 5 for r, m in enumerate(lens)]
+        from scipy.signal import butter
+        sos = butter(self.spec.order, c / (0.5 * self.rate), output="sos")
+        edge = _edge(c, self.rate)
+        return [_filter_piece(self.pcs, r, sos, self.spec.velocity_zero) if m > 2 * edge + 8
+                else (self.empty,) * 5 for r, m in enumerate(self.lens)]
 
-    def stack(filt: list[tuple[np.ndarray, ...]], sel: list[np.ndarray], held_out: bool
+    def stack(self, filt: list[tuple[np.ndarray, ...]], sel: list[np.ndarray], held_out: bool
               ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        n = self.n
         qq, vv_, aa, tt, sg = (np.concatenate([filt[r][f][i] for r, i in enumerate(sel)])
                                .reshape(-1, n) for f in range(5))
-        vv_ = np.where(np.abs(vv_) < spec.velocity_zero, 0.0, vv_)
+        vv_ = np.where(np.abs(vv_) < self.spec.velocity_zero, 0.0, vv_)
         # the fit compares the filtered sign with the filtered torque; the prediction of the
         # unfiltered torque takes the model's own sgn(q̇), a step at each reversal
-        W = np.concatenate([regressor(model, qq, vv_, aa),
+        W = np.concatenate([regressor(self.model, qq, vv_, aa),
                             joint_columns(vv_, aa, None if held_out else sg)], axis=2)
         return W, tt, vv_
 
-    def fold_fits(c: float, filt: list[tuple[np.ndarray, ...]]) -> np.ndarray:
+    def fold_fits(self, c: float, filt: list[tuple[np.ndarray, ...]]) -> np.ndarray:
         """The parameters fitted without each block, shape (folds, p)."""
+        rate, lens, p = self.rate, self.lens, self.p
         edge = _edge(c, rate)
         keep = max(1, int(round(rate / min(rate, 5.0 * c))))
         tr_idx = [np.arange(edge, m - edge, keep) if m > 2 * edge + 8 else np.arange(0)
                   for m in lens]
         total = sum(i.size for i in tr_idx)
-        if total > samples:
-            thin = int(math.ceil(total / samples))
+        if total > self.samples:
+            thin = int(math.ceil(total / self.samples))
             tr_idx = [i[::thin] for i in tr_idx]
-        pos_t = np.concatenate([offset[r] + i for r, i in enumerate(tr_idx)])
-        Wt, yt, vt = stack(filt, tr_idx, False)
+        pos_t = np.concatenate([self.offset[r] + i for r, i in enumerate(tr_idx)])
+        Wt, yt, vt = self.stack(filt, tr_idx, False)
         use = vt != 0.0
         Wt = Wt * use[:, :, None]
         yt = yt * use
-        Wb = Wt[:, :, base.independent].reshape(-1, base.rank)
+        Wb = Wt[:, :, self.base.independent].reshape(-1, self.base.rank)
         beta, *_ = np.linalg.lstsq(Wb, yt.reshape(-1), rcond=None)
         res = yt - (Wb @ beta).reshape(yt.shape)
         sig = np.sqrt(np.sum(res ** 2, axis=0) / np.maximum(use.sum(axis=0), 1))
         sig = np.maximum(sig, 1e-6 * max(1.0, float(np.sqrt(np.mean(yt ** 2)))))
         Ww = Wt / sig[None, :, None]
         yw = yt / sig[None, :]
-        scales = np.concatenate([inertial_scales, _joint_scales(yt, use)])
-        D = prior_weight / scales ** 2
+        scales = np.concatenate([self.inertial_scales, _joint_scales(yt, use)])
+        D = self.prior_weight / scales ** 2
 
         def gram(i0: int, i1: int) -> tuple[np.ndarray, np.ndarray]:
             A = Ww[i0:i1].reshape(-1, p)
@@ -1225,11 +1284,12 @@ def choose_cutoff(model: Any, base: BaseParameters, prior: Parameters, t: Any, q
 
         G_all, b_all = gram(0, pos_t.size)
         g = int(math.ceil(rate / c))
-        xs = np.empty((folds, p))
-        for k in range(folds):
+        x0, free = self.x0, self.free
+        xs = np.empty((self.folds, p))
+        for k in range(self.folds):
             # pos_t ascends: the block and its guards are one slice of the training rows
-            Gk, bk = gram(int(np.searchsorted(pos_t, spans[k][0] - g)),
-                          int(np.searchsorted(pos_t, spans[k][1] + g, side="right")))
+            Gk, bk = gram(int(np.searchsorted(pos_t, self.spans[k][0] - g)),
+                          int(np.searchsorted(pos_t, self.spans[k][1] + g, side="right")))
             G = G_all - Gk + np.diag(D)
             b = b_all - bk + D * x0
             x = x0.copy()
@@ -1241,61 +1301,19 @@ def choose_cutoff(model: Any, base: BaseParameters, prior: Parameters, t: Any, q
             xs[k] = x
         return xs
 
-    def held_out_rms(W: np.ndarray, target: np.ndarray, block: np.ndarray,
+    def held_out_rms(self, W: np.ndarray, target: np.ndarray, block: np.ndarray,
                      xs: np.ndarray) -> np.ndarray:
         err = np.empty_like(target)
-        for k in range(folds):
+        for k in range(self.folds):
             sel = block == k
             err[sel] = target[sel] - W[sel] @ xs[k]
         return np.sqrt(np.mean(err ** 2, axis=0))
 
-    coarse_sel = [i[coarse[o:o + i.size]] for i, o in
-                  zip(fine_idx, np.cumsum([0] + [i.size for i in fine_idx[:-1]]))]
-    fits: dict[float, np.ndarray] = {}
-    own: dict[float, np.ndarray] = {}
-
-    def evaluate(c: float) -> None:
-        filt = filtered(c)
-        xs = fold_fits(c, filt)
-        Ws = stack(filt, coarse_sel, True)[0]
-        fits[c] = xs
-        own[c] = held_out_rms(Ws, tau_fine[coarse], fine_block[coarse], xs)
-
-    steps = len(cands) + (3 if refine else 1)
-    rising = 0
-    for i, c in enumerate(cands):
-        evaluate(float(c))
-        if progress is not None:
-            progress((i + 1) / steps)
-        # above the band the noise only grows: stop after two candidates at twice the best
-        own_rms = {k: float(np.sqrt(np.mean(r ** 2))) for k, r in own.items()}
-        rising = rising + 1 if own_rms[float(c)] > 2.0 * min(own_rms.values()) and \
-            float(c) > min(own_rms, key=lambda k: own_rms[k]) else 0
-        if refine and rising >= 2:
-            break
-    pooled = {c: float(np.sqrt(np.mean(r ** 2))) for c, r in own.items()}
-    c_pred = min(pooled, key=lambda c: pooled[c])
-    Wp = stack(filtered(c_pred), fine_idx, True)[0]
-    common: dict[float, np.ndarray] = {
-        c: held_out_rms(Wp, tau_fine, fine_block, xs) for c, xs in fits.items()}
-    if progress is not None:
-        progress((len(cands) + 1) / steps)
-    if refine:
-        keys = sorted(common)
-        sc = [float(np.sqrt(np.mean(common[c] ** 2))) for c in keys]
-        b = int(np.argmin(sc))
-        for j in (b - 1, b + 1):
-            if 0 <= j < len(keys):
-                mid = float(f"{math.sqrt(keys[b] * keys[j]):.2g}")
-                if mid not in fits:
-                    evaluate(mid)
-                    common[mid] = held_out_rms(Wp, tau_fine, fine_block, fits[mid])
-        if progress is not None:
-            progress(1.0)
-    keys = sorted(common)
-    by_joint = np.array([common[c] for c in keys])
-    score = np.sqrt(np.mean(by_joint ** 2, axis=1))
-    score_own = np.array([np.sqrt(np.mean(own[c] ** 2)) for c in keys])
-    best = float(keys[int(np.argmin(score))])
-    return CutoffChoice(best, float(min(rate, 5.0 * best)), np.array(keys), score, by_joint,
-                        score_own, float(c_pred), folds, int(mf), float(rate))
+    def evaluate(self, c: float) -> None:
+        """The fold fits at ``c`` and their held-out error with the motion filtered at ``c``."""
+        filt = self.filtered(c)
+        xs = self.fold_fits(c, filt)
+        Ws = self.stack(filt, self.coarse_sel, True)[0]
+        self.fits[c] = xs
+        self.own[c] = self.held_out_rms(Ws, self.tau_fine[self.coarse],
+                                        self.fine_block[self.coarse], xs)
