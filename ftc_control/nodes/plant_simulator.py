@@ -48,12 +48,12 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
-from ftc_control.core.simulation.scenario import hardware_joints, wait_for_nodes
+from ftc_control.core.simulation.scenario import hardware_joints, validate_node, wait_for_nodes
 from ftc_control.core.simulation.closed_loop import (Plant, PlantState, safe_stop_torque,
                                                      stamp_seconds)
 from ftc_control.errors import FtcInputError
 from ftc_control.nodes.common import (PUBLISH, Throttle, all_finite, bind_parameters,
-                                      loop_input_qos)
+                                      loop_input_qos, params_file_dirs)
 from ftc_control.messages.joint_state import (JointSelector, JointStateEncoder,
                                               decode_float64_multi_array, decode_joint_state,
                                               encode_clock, encode_float64_multi_array)
@@ -86,7 +86,10 @@ class PlantSimulator(Node):
         self.command_topic = str(self.p["command_topic"])
         self.refusal_kinds: set[str] = set()          # each kind of bad command logged once
         self.refused = 0
-        self.hardware = hardware_joints(self.p, self.plant.arm)
+        # the node's values hold the paths as given; the checked set has them resolved
+        self.hardware = (hardware_joints(validate_node(
+            "plant_simulator", self.p, params_file_dirs(list(sys.argv) + list(cli_args or []))),
+            self.plant.arm) if self.command_topic else [(j, None) for j in self.joints])
         self.hw_names = [name for name, _ in self.hardware]
         self.hw_index = np.array([self.hw_names.index(j) for j in self.joints], dtype=np.intp)
         self.hw_position = np.array([0.0 if v is None else v for _, v in self.hardware])
