@@ -20,7 +20,7 @@ from rclpy.qos import (HistoryPolicy, QoSProfile, ReliabilityPolicy, DurabilityP
 
 from ftc_control.core.simulation.scenario import validate_node
 from ftc_control.core.spec import ParamSpec
-from ftc_control.errors import FtcInputError
+from ftc_control.errors import FtcError, FtcInputError
 from ftc_control.nodes.tuning import request_cpu_latency, set_realtime_priority
 from ftc_control.messages.joint_state import JointSelector, JointStateArrays, decode_joint_state
 from ftc_control.nodes.params import ParameterBinding, declare_table
@@ -146,7 +146,8 @@ def decode_positions(data: bytes, selector: JointSelector, *, need_velocity: boo
 
 def bind_parameters(node: Node, name: str, build: Callable[[dict[str, Any]], Any],
                     apply: Callable[[Any], None] | None = None, *,
-                    cli_args: Sequence[str] | None = None) -> ParameterBinding:
+                    cli_args: Sequence[str] | None = None,
+                    state: Callable[[], str] | None = None) -> ParameterBinding:
     """Declare the node's table of :mod:`ftc_control.core.simulation.scenario`; validate whole sets.
 
     ``build(checked_values) -> object`` turns a checked set into what the node works with; a
@@ -154,6 +155,9 @@ def bind_parameters(node: Node, name: str, build: Callable[[dict[str, Any]], Any
     ``urdf_path`` resolves against the folders of the node's ``--params-file`` files (from
     ``cli_args`` and the process's arguments), then the working directory; with a URDF model
     the defaults of ``joints``, ``max_effort`` and friction come from the URDF.
+
+    ``state`` (a lifecycle node's state label): nothing is validated here, the node's
+    configure does it (:meth:`ParameterBinding.configure`); see :func:`declare_table`.
     """
     from ftc_control.core.simulation.scenario import TABLES, urdf_defaults
 
@@ -172,14 +176,19 @@ def bind_parameters(node: Node, name: str, build: Callable[[dict[str, Any]], Any
             f"ignoring unknown parameters {', '.join(strangers)} (a typo in the params file?)")
     given = {k: getattr(v, "value", v) for k, v in overrides.items()
              if k in ("urdf_path", "robot_description", "joints")}
-    if isinstance(given.get("urdf_path"), str) and given["urdf_path"]:
-        from ftc_control.core.dynamics.urdf import resolve_urdf_path
-        given["urdf_path"] = str(resolve_urdf_path(given["urdf_path"], dirs))
     if "joints" in given and not isinstance(given["joints"], list):
         given["joints"] = list(given["joints"])
-    defaults = urdf_defaults(name, given)
+    try:
+        if isinstance(given.get("urdf_path"), str) and given["urdf_path"]:
+            from ftc_control.core.dynamics.urdf import resolve_urdf_path
+            given["urdf_path"] = str(resolve_urdf_path(given["urdf_path"], dirs))
+        defaults = urdf_defaults(name, given)
+    except FtcError:
+        if state is None:
+            raise
+        defaults = {}     # a lifecycle node's configure reports it (validate_node again)
     binding = declare_table(node, _sized_table(TABLES[name], overrides, defaults), validator,
-                            apply, unknown="ignore")
+                            apply, unknown="ignore", state=state)
     apply_os_settings(node, binding.values)
     return binding
 

@@ -34,7 +34,6 @@ from typing import Any, Sequence
 import numpy as np
 from rclpy.context import Context
 from rclpy.duration import Duration
-from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
@@ -44,14 +43,16 @@ from ftc_control.core.control.laws import Controller
 from ftc_control.core.control.trajectory import (FollowerState, Outcome, TrajectoryCommand,
                                                  TrajectoryPoint, follow)
 from ftc_control.core.simulation.scenario import build_node_objects
-from ftc_control.core.simulation.closed_loop import stamp_seconds
+from ftc_control.core.simulation.closed_loop import safe_stop_torque, stamp_seconds
 from ftc_control.errors import FtcInputError, FtcTrajectoryError
 from ftc_control.nodes.common import (PUBLISH, Throttle, all_finite, bind_parameters,
                                       decode_positions, finite_or_zero, loop_input_qos)
 from ftc_control.messages.joint_state import (JointSelector, JointStateEncoder, decode_joint_state,
                                            encode_float64_multi_array)
 from ftc_control.messages.joint_trajectory import from_cdr, to_cdr
+from ftc_control.nodes.lifecycle import ManagedNode
 from ftc_control.nodes.runtime import STOP_DEADLINE, run_node
+from ftc_control.core import diagnostics as dg
 from ftc_control.nodes.trajectory_worker import TrajectoryPreparer
 
 PAIR_BUFFER = 32
@@ -69,6 +70,7 @@ class Law:
     def __init__(self, p: dict[str, Any]) -> None:
         objs = build_node_objects("ftc_controller", p)
         self.controller = Controller(objs["controller"], objs["nominal"])
+        self.nominal = objs["nominal"]
         self.reference = objs["reference"]
         self.trajectory = objs["trajectory"]
         self.follows = p["reference_type"] == "trajectory"
@@ -90,14 +92,29 @@ class Law:
         self.controller.step(state, np.zeros(n), np.zeros(n), qd, vd, ad)  # with its state
 
 
-class FtcControllerNode(Node):
-    """The controller node; the control law is :class:`ftc_control.core.control.laws.Controller`."""
+class FtcControllerNode(ManagedNode):
+    """The controller node; the control law is :class:`ftc_control.core.control.laws.Controller`.
+
+    A lifecycle node (:mod:`ftc_control.nodes.lifecycle`). configure builds the law, loads
+    its kernels and makes the entities; activate is bumpless: the law's internal states (the
+    implicit law's disturbance estimate, the pairing buffers) are reset and the trajectory
+    follower holds the position of the first measurement it answers, as
+    joint_trajectory_controller holds position on activation (``reference_type:
+    trajectory``; a sine reference is a function of time and resumes where time is);
+    a trajectory received while inactive waits for the activation. deactivate sends the
+    ``timeout_behavior`` command once (hold the last measured position, damp, zero), then
+    nothing.
+    """
 
     def __init__(self, *, context: Context | None = None, cli_args: Sequence[str] | None = None
                  ) -> None:
         super().__init__("ftc_controller", context=context, cli_args=cli_args)
         self.params = bind_parameters(self, "ftc_controller", Law, self._apply,
-                                      cli_args=cli_args)
+                                      cli_args=cli_args, state=self.state_label)
+        self.start()
+
+    def configure_node(self) -> None:
+        """What the constructor of a plain node did: the law, its kernels, the entities."""
         self.law: Law = self.params.current
         p = self.params.values
         self.joints = list(p["joints"])
@@ -144,9 +161,52 @@ class FtcControllerNode(Node):
         self.create_subscription(JointTrajectory, "~/joint_trajectory", self._on_trajectory,
                                  TRAJECTORY_QOS, raw=True)
         self.create_timer(0.2, lambda: self._later and self._flush_log())
+        self.last_qv: tuple[np.ndarray, np.ndarray] | None = None   # the last q, v answered
+        self.limit = [float(x) for x in p["max_effort"]]
+        self.saturated = 0                 # torques at max_effort since activation
+        self.saturated_window = 0          # ... since the last report
+        self.refused = 0                   # inputs ignored and trajectories refused
         self.get_logger().info(
             f"ftc_controller: law {p['law']}, velocity {p['velocity_source']}, joints "
             f"{self.joints}, {p['timing_mode']}, reference {p['reference_type']}")
+
+    def activate_node(self) -> None:
+        """Bumpless: the law's states reset, the follower holds where the arm is."""
+        self.q_by_stamp.clear()
+        self.v_by_stamp.clear()
+        self.ctl_state = self.ctl_state_before = None
+        self.last_stamp = self.last_dt = None
+        self.last_qv = None
+        self.follower = FollowerState()     # holds the first measured position it answers
+        self.saturated = self.saturated_window = 0
+
+    def deactivate_node(self) -> None:
+        """The ``timeout_behavior`` command, once, at the last measurement's stamp."""
+        p = self.params.values
+        if self.last_qv is None or self.last_stamp is None:
+            return   # nothing answered since the activation: nothing to stop
+        q, v = self.last_qv
+        tau = safe_stop_torque(self.law.nominal, q, v, q, p["timeout_behavior"],
+                               float(p["timeout_bandwidth"]))
+        tau, _ = finite_or_zero(np.clip(tau, -np.asarray(self.limit), np.asarray(self.limit)))
+        self._publish_torque(self.last_stamp, tau)
+        self.get_logger().info(f"ftc_controller: deactivated: sent the {p['timeout_behavior']} "
+                               f"command {np.round(tau, 6).tolist()} once; nothing from here on")
+
+    def cleanup_node(self) -> None:
+        if self.preparer is not None:
+            self.preparer.close()
+            self.preparer = None
+
+    def health(self) -> dg.Health:
+        """Loop rate and periods of the torques, saturation, refused inputs."""
+        win = self.take_window()
+        share = self.saturated_window / win.count if win.count else None
+        self.saturated_window = 0
+        p = self.params.values
+        return dg.Health(self.state_label(), p["timing_mode"] == "realtime",
+                         float(p["rate_hz"]), win, refused_commands=self.refused,
+                         saturation_count=self.saturated, saturated_share=share)
 
     def _apply(self, law: Law) -> None:
         self.law = law
@@ -155,9 +215,12 @@ class FtcControllerNode(Node):
 
     # --- inputs ---------------------------------------------------------------------------
     def _on_joint_states(self, data: bytes) -> None:
+        if not self.active:
+            return
         try:
             msg, q, v = decode_positions(data, self.selector, need_velocity=self.law.measured)
         except FtcInputError as exc:
+            self.refused += 1
             self.warn.warn("input", f"ignoring /joint_states message: {exc}")
             return
         stamp = msg.stamp_ns
@@ -171,12 +234,15 @@ class FtcControllerNode(Node):
             self._remember(self.q_by_stamp, stamp, (q, v))
 
     def _on_estimate(self, data: bytes) -> None:
+        if not self.active:
+            return
         try:
             msg = decode_joint_state(data)
             v = self.selector.select(msg, "velocity")
             if v is None or not all_finite(v):
                 raise FtcInputError("estimate without finite velocities")
         except FtcInputError as exc:
+            self.refused += 1
             self.warn.warn("estimate", f"ignoring velocity estimate: {exc}")
             return
         stamp = msg.stamp_ns
@@ -193,7 +259,7 @@ class FtcControllerNode(Node):
                                          "reference_type is 'sine' (set reference_type: "
                                          "trajectory to follow trajectories)")
             return
-        if (self.preparer is not None and self.follower.trajectory is not None
+        if (self.active and self.preparer is not None and self.follower.trajectory is not None
                 and self.last_stamp is not None):
             self.preparer.submit(data, self.last_stamp)   # realtime: off the control path
             return
@@ -205,6 +271,7 @@ class FtcControllerNode(Node):
         self.pending.append(cmd)                 # taken in at the next sample
 
     def _refused(self, cmd: TrajectoryCommand | str | None, exc: FtcTrajectoryError) -> None:
+        self.refused += 1
         described = cmd.describe() if isinstance(cmd, TrajectoryCommand) else cmd
         what = "a JointTrajectory" if described is None else f"a trajectory ({described})"
         self._later.append((True, f"refused {what}: {exc}; the motion goes on unchanged"))
@@ -288,6 +355,10 @@ class FtcControllerNode(Node):
         self.ctl_state_before = self.ctl_state
         tau, _u, self.ctl_state = self.law.controller.step(self.ctl_state, q, v, qd, vd, ad, dt)
         tau, ok = finite_or_zero(tau)
+        self.last_qv = (q, v)
+        if any(abs(x) >= m for x, m in zip(tau.tolist(), self.limit)):
+            self.saturated += 1
+            self.saturated_window += 1
         if not ok:
             self.warn.warn("nonfinite", f"non-finite torque at t = {t:.6f} s (q = {q.tolist()}, "
                                         f"v = {v.tolist()}): publishing zero torque", error=True)
@@ -328,11 +399,19 @@ class FtcControllerNode(Node):
 
     def _publish_torque(self, stamp: int, tau: np.ndarray) -> None:
         self.pub_tau.publish(self.encoder.encode(stamp, self.empty, self.empty, tau))
+        self._loop_times.append(time.perf_counter())
         if self.pub_cmd is not None:
             self.pub_cmd.publish(encode_float64_multi_array(tau))
 
     def before_shutdown(self) -> None:
-        """Publish zero torque once, stamped with the last measurement's stamp."""
+        """Publish zero torque once, stamped with the last measurement's stamp (active only:
+        an inactive controller sent its last command when it was deactivated)."""
+        if not self.configured:
+            return
+        if not self.active:
+            self.cleanup_node()
+            self.get_logger().info("ftc_controller: inactive at shutdown: no command sent")
+            return
         if self.preparer is not None:
             self.preparer.close()
         stamp = self.last_stamp if self.last_stamp is not None else 0

@@ -45,7 +45,8 @@ from rclpy.parameter import Parameter
 from ftc_control.core.spec import ParamSpec
 from ftc_control.errors import FtcParameterError
 
-__all__ = ["ParameterBinding", "declare_table", "descriptor_for", "read_values", "ros_type"]
+__all__ = ["ParameterBinding", "declare_table", "descriptor_for", "is_structural", "read_values",
+           "ros_type"]
 
 _TYPES = {
     "bool": Parameter.Type.BOOL,
@@ -67,11 +68,21 @@ def ros_type(spec: ParamSpec) -> Parameter.Type:
         raise FtcParameterError(spec.name, f"unknown parameter kind {spec.kind!r}") from None
 
 
-def descriptor_for(spec: ParamSpec) -> ParameterDescriptor:
+def is_structural(spec: ParamSpec) -> bool:
+    """A read-only row of a lifecycle node's table that is not a process setting: it changes
+    the node's structure (joints, rate, model, engine ...), so it is refused while the node is
+    active and accepted while it is unconfigured or inactive (taken in at the next
+    activation). Rows with ``extra={"scope": "process"}`` (``autostart``, the OS settings)
+    stay read-only."""
+    return spec.read_only and spec.extra.get("scope") != "process"
+
+
+def descriptor_for(spec: ParamSpec, *, lifecycle: bool = False) -> ParameterDescriptor:
     """A ``ParameterDescriptor`` for one table row.
 
     The description carries the range text (``ParamSpec.range_text``) and
-    whether the parameter is read-only; scalar numbers with bounds get a
+    whether the parameter is read-only (``lifecycle``: a structural row, :func:`is_structural`,
+    is writable for rclpy and carries "structural" in its text); scalar numbers with bounds get a
     ``FloatingPointRange`` / ``IntegerRange`` (ROS ranges are closed: open
     bounds such as α in (0, 1) are enforced by the validator, the descriptor
     shows the closure). Arrays carry their range in the text only.
@@ -83,12 +94,17 @@ def descriptor_for(spec: ParamSpec) -> ParameterDescriptor:
         extras.append(f"range {rng}" if not spec.choices else rng)
     if spec.length is not None:
         extras.append("one value per joint" if spec.length == -1 else f"{spec.length} values")
-    if spec.read_only:
+    read_only = spec.read_only
+    if lifecycle and is_structural(spec):
+        read_only = False
+        extras.append("structural: refused while the node is active, accepted while it is "
+                      "unconfigured or inactive")
+    elif spec.read_only:
         extras.append("read-only: set at start-up only")
     if extras:
         text = f"{text} [{'; '.join(extras)}]"
     desc = ParameterDescriptor(
-        name=spec.name, type=ros_type(spec).value, description=text, read_only=spec.read_only,
+        name=spec.name, type=ros_type(spec).value, description=text, read_only=read_only,
         additional_constraints=rng)
     if spec.kind == "double" and (spec.low is not None or spec.high is not None):
         desc.floating_point_range = [FloatingPointRange(
@@ -170,8 +186,16 @@ class ParameterBinding:
 
     def __init__(self, node: Node, table: Sequence[ParamSpec],
                  validator: Callable[[dict[str, Any]], Any],
-                 apply: Optional[Callable[[Any], None]]) -> None:
+                 apply: Optional[Callable[[Any], None]],
+                 state: Optional[Callable[[], str]] = None) -> None:
         self.node = node
+        #: a lifecycle node's state label (None: a plain node, validated at declaration)
+        self.state = state
+        self.structural = {s.name for s in table if state is not None and is_structural(s)}
+        #: structural values changed while inactive: the node configures again on activation
+        self.restructure = False
+        #: start-up values of the wrong type (a lifecycle node's configure reports them)
+        self.startup_errors: list[FtcParameterError] = []
         self.table = tuple(table)
         self.by_name = {s.name: s for s in self.table}
         self.validator = validator
@@ -211,6 +235,7 @@ class ParameterBinding:
         if not changes:
             return SetParametersResult(successful=True)
         candidate = dict(self.values)
+        state = self.state() if self.state is not None else "active"
         try:
             for name in changes:
                 if name in self._type_errors:
@@ -218,8 +243,13 @@ class ParameterBinding:
             for name, p in changes.items():
                 if p.type_ == Parameter.Type.NOT_SET:
                     raise FtcParameterError(name, "cannot be unset")
+                if name in self.structural and state == "active":
+                    raise FtcParameterError(
+                        name, "structural: refused while the node is active (deactivate it "
+                              "with lifecycle_msgs ~/change_state, set it, activate again)")
                 candidate[name] = _coerce(self.by_name[name], p.value)
-            obj = self.validator(candidate)
+            # unconfigured: the set is validated as a whole by configure
+            obj = self.validator(candidate) if state != "unconfigured" else None
         except FtcParameterError as exc:
             self._pending = None
             return SetParametersResult(successful=False, reason=str(exc))
@@ -229,16 +259,40 @@ class ParameterBinding:
     def _post_set(self, parameters: list[Parameter]) -> None:
         if self._pending is None or not any(p.name in self.by_name for p in parameters):
             return
-        self.values, self.current = self._pending
-        self._pending = None
-        if self.apply is not None:
+        (values, obj), self._pending = self._pending, None
+        structural = any(values[n] != self.values.get(n) for n in self.structural)
+        self.values = values
+        if obj is None:               # unconfigured: configure takes it in
+            return
+        self.current = obj
+        if structural:                # inactive: the next activation configures again
+            self.restructure = True
+        elif self.apply is not None:
             self.apply(self.current)
+
+    def configure(self) -> Any:
+        """A lifecycle node's configure: validate the current set as a whole; the object.
+
+        Raises
+        ------
+        FtcParameterError
+            A start-up value of the wrong type, or the validator's refusal (the node stays
+            unconfigured).
+        """
+        if self.startup_errors:
+            raise self.startup_errors[0]
+        values = read_values(self.node, self.table)
+        values = {n: _coerce(self.by_name[n], v) for n, v in values.items()}
+        obj = self.validator(dict(values))
+        self.values, self.current, self.restructure = values, obj, False
+        return obj
 
 
 def declare_table(node: Node, table: Sequence[ParamSpec],
                   validator: Callable[[dict[str, Any]], Any],
                   apply: Optional[Callable[[Any], None]] = None, *,
-                  unknown: str = "warn") -> ParameterBinding:
+                  unknown: str = "warn",
+                  state: Optional[Callable[[], str]] = None) -> ParameterBinding:
     """Declare a parameter table on ``node``, validate it, and watch for live changes.
 
     Parameters
@@ -258,6 +312,12 @@ def declare_table(node: Node, table: Sequence[ParamSpec],
         What to do with overrides for this node that are not in the table
         (typos in a params file). ``/**`` keys shared by all nodes reach
         every node, hence the default ``'warn'``.
+    state : callable() -> str, optional
+        A lifecycle node's state label. With it nothing is validated at declaration (a
+        value of the wrong type is kept in :attr:`ParameterBinding.startup_errors` and the
+        default declared): :meth:`ParameterBinding.configure` validates the set. Structural
+        rows (:func:`is_structural`) are writable, refused while ``state()`` is ``active``;
+        while ``unconfigured`` a live set is only type-checked.
 
     Returns
     -------
@@ -284,21 +344,29 @@ def declare_table(node: Node, table: Sequence[ParamSpec],
             f"ignoring parameters this node does not know: {', '.join(strangers)} "
             f"(known: {known})")
 
+    binding = ParameterBinding(node, table, validator, apply, state)
     candidate: dict[str, Any] = {}
     for spec in table:
         if spec.name in overrides:
-            candidate[spec.name] = _coerce(spec, overrides[spec.name].value)
-        elif spec.default is not None:
+            try:
+                candidate[spec.name] = _coerce(spec, overrides[spec.name].value)
+                continue
+            except FtcParameterError as exc:
+                if state is None:
+                    raise
+                binding.startup_errors.append(exc)   # configure reports it
+        if spec.default is not None:
             candidate[spec.name] = _coerce(spec, spec.default)
-    binding = ParameterBinding(node, table, validator, apply)
-    obj = validator(dict(candidate))  # raises FtcParameterError for a bad start-up set
+    obj = None
+    if state is None:
+        obj = validator(dict(candidate))  # raises FtcParameterError for a bad start-up set
     missing = [s.name for s in table if s.name not in candidate]
     if missing:  # the validator accepted a set without them: it must supply no value
         raise FtcParameterError(missing[0], "required, but not given")
 
     for spec in table:
         value = candidate[spec.name]
-        desc = descriptor_for(spec)
+        desc = descriptor_for(spec, lifecycle=state is not None)
         if isinstance(value, list) and not value:
             # rclpy would type [] as a byte array: declare by type, then set it (a read-only
             # parameter refuses the set, so it becomes read-only after the set).

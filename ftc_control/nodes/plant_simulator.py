@@ -35,6 +35,7 @@ periods late.
 """
 from __future__ import annotations
 
+import math
 import sys
 import time
 from collections import deque
@@ -43,7 +44,6 @@ from typing import Any, Sequence
 import numpy as np
 from rclpy.context import Context
 from rclpy.duration import Duration
-from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
@@ -56,21 +56,32 @@ from ftc_control.nodes.common import (PUBLISH, Throttle, all_finite, bind_parame
                                       loop_input_qos)
 from ftc_control.messages.joint_state import (JointSelector, JointStateEncoder, decode_joint_state,
                                            encode_clock, encode_float64_multi_array)
+from ftc_control.nodes.lifecycle import ManagedNode
 from ftc_control.nodes.runtime import STOP_DEADLINE, run_node
+from ftc_control.core import diagnostics as dg
 
 RESEND_PERIOD = 0.2
 #: Seconds the nodes to wait for must stay connected before the first sample goes out.
 SETTLE = 0.1
 
 
-class PlantSimulator(Node):
-    """The plant node; the numerics are :class:`ftc_control.core.simulation.closed_loop.Plant`."""
+class PlantSimulator(ManagedNode):
+    """The plant node; the numerics are :class:`ftc_control.core.simulation.closed_loop.Plant`.
+
+    A lifecycle node (:mod:`ftc_control.nodes.lifecycle`): configure builds the plant and
+    its publishers, activate publishes the first sample; inactive, it neither steps nor
+    publishes (its simulated time stands still) and ignores torques.
+    """
 
     def __init__(self, *, context: Context | None = None, cli_args: Sequence[str] | None = None
                  ) -> None:
         super().__init__("plant_simulator", context=context, cli_args=cli_args)
         self.params = bind_parameters(self, "plant_simulator", self._build, self._apply,
-                                      cli_args=cli_args)
+                                      cli_args=cli_args, state=self.state_label)
+        self.start()
+
+    def configure_node(self) -> None:
+        """What the constructor of a plain node did: the plant, its state, its entities."""
         self.p: dict[str, Any] = dict(self.params.values)
         self.plant: Plant = self.params.current
         self.joints = list(self.p["joints"])
@@ -125,11 +136,36 @@ class PlantSimulator(Node):
             self.period_s = stamp_seconds(self.plant.period_ns)
             self.timer = self.create_timer(self.period_s, self._tick)
             self.create_timer(1.0, self._publish_latency)
+        self.refused = 0                          # torque messages ignored
+        self.last_torque_wall: float | None = None
+        self._reported = (0, 0)                   # (late, periods) at the last report
         self.get_logger().info(
             f"plant_simulator: {self.p['scenario']}, {self.p['timing_mode']} at "
             f"{self.p['rate_hz']:g} Hz, {self.plant.substeps} RK4 substeps, joints {self.joints}")
+
+    def activate_node(self) -> None:
+        """Publish the current sample (the first at start-up) when the nodes waited for are
+        there; from here on the loop runs."""
         if self._ready():
             self._publish_state()
+
+    def health(self) -> dg.Health:
+        """Loop rate and periods of the steps; realtime: late periods (whose torque missed
+        them), the newest command's age; held (late) periods and refused torques."""
+        win = self.take_window()
+        late = None
+        if not self.lockstep:
+            dl, dp = self.late - self._reported[0], self.periods - self._reported[1]
+            self._reported = (self.late, self.periods)
+            late = dl / dp if dp else None
+        age = None
+        if not self.lockstep and self.answered and self.active:
+            age = (time.perf_counter() - self.last_torque_wall
+                   if self.last_torque_wall is not None else math.inf)
+        return dg.Health(self.state_label(), not self.lockstep, float(self.p["rate_hz"]), win,
+                         late_share=late, command_age_s=age,
+                         command_timeout_s=None if self.lockstep else self.command_timeout,
+                         held_commands=self.late, refused_commands=self.refused)
 
     def _ready(self) -> bool:
         """Have the nodes of ``wait_for_nodes`` subscribed (each to its topics of the plant),
@@ -180,7 +216,8 @@ class PlantSimulator(Node):
         q_meas = self.plant.measure(st.k, st.q)
         vel = st.v if self.p["publish_velocity"] else self.empty
         eff = self.applied if self.p["publish_effort"] else self.empty
-        self.published_wall[s] = time.perf_counter()
+        self.published_wall[s] = now = time.perf_counter()
+        self._loop_times.append(now)
         if len(self.published_wall) > 64:
             self.published_wall.pop(next(iter(self.published_wall)))
         # the measurement first: it starts the critical path of the loop
@@ -221,20 +258,25 @@ class PlantSimulator(Node):
             msg = decode_joint_state(data)
             tau = self.selector.select(msg, "effort")
         except FtcInputError as exc:
+            self.refused += 1
             self.warn.warn("torque", f"ignoring torque message: {exc}")
             return None
         if tau is None or not all_finite(tau):
+            self.refused += 1
             self.warn.warn("torque", f"ignoring torque message without finite efforts for "
                                      f"{self.joints}: {None if tau is None else tau.tolist()}")
             return None
         return msg.stamp_ns, np.array(tau, dtype=float)
 
     def _on_torque(self, data: bytes) -> None:
+        if not self.active:
+            return
         got = self._decode_torque(data)
         if got is None or self.done:
             return
         stamp, tau = got
         if stamp > self.state.stamp_ns:
+            self.refused += 1
             self.warn.warn("future", f"ignoring torque stamped {stamp * 1e-9:.9g} s: it answers "
                                      f"no sample published yet (newest "
                                      f"{self.state.stamp_ns * 1e-9:.9g} s)")
@@ -254,7 +296,7 @@ class PlantSimulator(Node):
             self.state = self.plant.step(self.state, self.applied)
             self._publish_state()
         else:
-            now = time.perf_counter()
+            now = self.last_torque_wall = time.perf_counter()
             if not self.answered:
                 if stamp != self.state.stamp_ns:
                     return
@@ -284,6 +326,8 @@ class PlantSimulator(Node):
         measurement is then sent again, and the observer and the controller answer a repeat
         the way they answered the original.
         """
+        if not self.active:
+            return
         if self.answered:
             if not self.lockstep:
                 self.resend.cancel()   # realtime: the clock runs, nothing is re-sent
@@ -306,7 +350,7 @@ class PlantSimulator(Node):
 
     # --- realtime -----------------------------------------------------------------------
     def _tick(self) -> None:
-        if self.done or self._finish_if_done():
+        if not self.active or self.done or self._finish_if_done():
             return
         if not self.answered:   # wait_for_controller: the clock starts at the first answer
             return
@@ -394,6 +438,8 @@ class PlantSimulator(Node):
 
     def before_shutdown(self) -> None:
         """Log the loop statistics of a realtime run (once)."""
+        if not self.configured:
+            return
         if not self.lockstep and not getattr(self, "_logged", False):
             self._logged = True
             s = self.latency_stats()

@@ -650,6 +650,9 @@ def run_node(build: Callable[[Context], Node], args: Optional[Sequence[str]] = N
         hook = getattr(node, "before_shutdown", None)
         if hook is not None and context.ok():
             hook()
+        finish = getattr(node, "finish", None)   # a lifecycle node: the shutdown transition
+        if finish is not None and context.ok():
+            finish()
         if stopper is not None:
             stopper.mark_stopped()
         return 0

@@ -39,12 +39,12 @@ with a warning; a non-finite position is skipped. Warnings are throttled (one pe
 from __future__ import annotations
 
 import sys
+import time
 from collections import deque
 from typing import Any, Sequence
 
 import numpy as np
 from rclpy.context import Context
-from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
 from ftc_control.core.observers import differentiator as dif
@@ -57,7 +57,9 @@ from ftc_control.nodes.common import (PUBLISH, Throttle, all_finite, bind_parame
                                       input_qos)
 from ftc_control.messages.joint_state import (JointSelector, JointStateEncoder, decode_joint_state,
                                            peek_stamp)
+from ftc_control.nodes.lifecycle import ManagedNode
 from ftc_control.nodes.runtime import STOP_DEADLINE, run_node
+from ftc_control.core import diagnostics as dg
 
 
 class Estimator:
@@ -102,14 +104,23 @@ class Estimator:
                                                                     q))
 
 
-class VelocityObserverNode(Node):
-    """The observer node; the numerics are in :mod:`ftc_control.core`."""
+class VelocityObserverNode(ManagedNode):
+    """The observer node; the numerics are in :mod:`ftc_control.core`.
+
+    A lifecycle node (:mod:`ftc_control.nodes.lifecycle`): configure builds the estimator
+    and loads its kernels; activate starts it afresh, at the position of the next sample
+    (as at start-up); inactive, it ignores its inputs and publishes nothing.
+    """
 
     def __init__(self, *, context: Context | None = None, cli_args: Sequence[str] | None = None
                  ) -> None:
         super().__init__("velocity_observer", context=context, cli_args=cli_args)
         self.params = bind_parameters(self, "velocity_observer", Estimator, self._apply,
-                                      cli_args=cli_args)
+                                      cli_args=cli_args, state=self.state_label)
+        self.start()
+
+    def configure_node(self) -> None:
+        """What the constructor of a plain node did: the estimator, its kernels, entities."""
         self.est: Estimator = self.params.current
         p = self.params.values
         self.joints = list(p["joints"])
@@ -159,6 +170,28 @@ class VelocityObserverNode(Node):
             f"{p['timing_mode']}; time base: repeated samples {tbc.repeats}, clock recovery "
             f"{tbc.clock}, max_gap "
             + (f"{tbc.max_gap:g} s" if tbc.max_gap > 0 else f"{tbc.gap_periods:g} periods"))
+        self.residual = float("nan")          # max |q - p̂1| since the last report (rad)
+
+    def activate_node(self) -> None:
+        """Start afresh: the estimator is initialised at the next sample's position."""
+        self.tb_state = tb.initial()
+        self.obs_state = None
+        self.last_stamp = self.last_q = self.last_out = self.u_stamp = None
+        self.queue.clear()
+        self.early.clear()
+        self.head_repeats = 0
+        self.residual = float("nan")
+
+    def health(self) -> dg.Health:
+        """Loop rate and periods of the estimates, the residual max |q - p̂1|, torques that
+        did not come (the previous U held) and samples skipped."""
+        win = self.take_window()
+        r, self.residual = self.residual, float("nan")
+        p = self.params.values
+        return dg.Health(self.state_label(), p["timing_mode"] == "realtime",
+                         float(p["rate_hz"]), win, held_commands=self.lost_torques,
+                         refused_commands=int(self.samples_seen - self.by_reason[tb.R_OK]),
+                         observer_residual=r)
 
     def _apply(self, est: Estimator) -> None:
         """Live gains: keep the estimate, use the new gains from the next sample on."""
@@ -219,6 +252,8 @@ class VelocityObserverNode(Node):
             self.obs_state = self.est.observer.init(t, q)
 
     def _on_joint_states(self, data: bytes) -> None:
+        if not self.active:
+            return
         if self.lockstep and self.est.uses_torque and not self.est.effort:
             if self._answer_repeat(data):
                 return
@@ -352,6 +387,10 @@ class VelocityObserverNode(Node):
         self.last_stamp, self.last_q = stamp, q
         self.last_out = self.encoder.encode(stamp, p1, p2)
         self.pub.publish(self.last_out)
+        self._loop_times.append(time.perf_counter())
+        r = max(map(abs, (q - p1).tolist()))
+        if not r <= self.residual:   # nan at the start of a window
+            self.residual = r
         if self.est.effort:
             self._effort_input(stamp, msg)
 
@@ -379,7 +418,7 @@ class VelocityObserverNode(Node):
 
     def _on_torque(self, data: bytes) -> None:
         """F̂ = U = M0(q_k)^-1 (τ_k - h0(q_k, p̂2_k)), held until the next sample."""
-        if not self.est.uses_torque or (self.obs_state is None and not self.lockstep):
+        if not self.active or not self.est.uses_torque or (self.obs_state is None and not self.lockstep):
             return
         try:
             msg = decode_joint_state(data)
@@ -420,6 +459,8 @@ class VelocityObserverNode(Node):
     def before_shutdown(self) -> None:
         """The per-joint statistics of the whole run, and how many samples came without a
         usable effort (torque_source effort)."""
+        if not self.configured:
+            return
         if self.samples_seen:
             self._report(final=True)
         if self.est.effort and self.missing_efforts:

@@ -111,12 +111,18 @@ SHARED = [
               "while the node runs, hold a PM QoS request on /dev/cpu_dma_latency keeping idle "
               "CPUs within this wake-up latency (µs); 0: idle CPUs poll, which cuts the "
               "wake-up cost of every message (needs write access to the device); -1: leave "
-              "the system's setting", low=-1, high=2**31 - 1, read_only=True),
+              "the system's setting", low=-1, high=2**31 - 1, read_only=True,
+              extra={"scope": "process"}),
     ParamSpec("realtime_priority", "int", 0,
               "in realtime timing mode, run the node's threads under SCHED_FIFO at this "
               "priority, so that other load cannot delay its answers (needs root, "
               "CAP_SYS_NICE or an rtprio limit); 0: normal scheduling; ignored in lockstep",
-              low=0, high=99, read_only=True),
+              low=0, high=99, read_only=True, extra={"scope": "process"}),
+    ParamSpec("autostart", "bool", True,
+              "configure and activate the node (a lifecycle node) at start-up, so that it runs "
+              "at once as a plain node does; false: it starts unconfigured and waits for "
+              "lifecycle_msgs ~/change_state (ftc demo --managed)", read_only=True,
+              extra={"scope": "process"}),
     ParamSpec("urdf_path", "string", "",
               "the robot's URDF file: a path (relative to the params file, or to the working "
               "directory) or package://PACKAGE/PATH; with robot_description also '' the model is "
@@ -345,6 +351,15 @@ CONTROLLER = SHARED + _model_rows("nominal_model", PAPER_ESTIMATED,
               "trajectory_msgs/JointTrajectory commands on ~/joint_trajectory with "
               "joint_trajectory_controller's semantics (docs/trajectories.md)",
               choices=REFERENCE_TYPES, read_only=True),
+    ParamSpec("timeout_behavior", "string", "hold",
+              "on deactivation (lifecycle) the controller sends this one command, then nothing: "
+              "hold: bring the arm back to the last measured position (critically damped, "
+              "the controller's model, gravity compensated); damp: brake to rest; zero: no "
+              "torque. The plant then holds it, and applies its own timeout_behavior after "
+              "its command_timeout", choices=("hold", "damp", "zero")),
+    ParamSpec("timeout_bandwidth", "double", 20.0,
+              "natural frequency ω of the deactivation command's hold or damp (rad/s)",
+              low=0.0, low_open=True),
     ParamSpec("allow_partial_joints_goal", "bool", False,
               "reference_type trajectory: accept commands that name only some of the joints "
               "(the others stop smoothly and hold), as joint_trajectory_controller's "
