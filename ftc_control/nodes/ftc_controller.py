@@ -134,7 +134,9 @@ class FtcControllerNode(ManagedNode):
         # the trajectory follower: its state, the commands waiting for the next sample
         # (lockstep, or before the first sample), the realtime worker
         self.follower = FollowerState()
-        self.pending: list[TrajectoryCommand] = []
+        # (a new configuration on activation keeps the ones received while inactive)
+        self.pending: list[TrajectoryCommand] = (self.__dict__.pop("_kept", [])
+                                                 if self.reconfiguring else [])
         # log lines about trajectories, written after the period's torque (and by a timer
         # when no measurements come); the worker's reader thread adds to it too
         self._later: deque[tuple[bool, str]] = deque()   # (an error?, the line)
@@ -194,6 +196,8 @@ class FtcControllerNode(ManagedNode):
                                f"command {np.round(tau, 6).tolist()} once; nothing from here on")
 
     def cleanup_node(self) -> None:
+        if self.reconfiguring:
+            self._kept = self.pending     # they wait for the activation that is under way
         if self.preparer is not None:
             self.preparer.close()
             self.preparer = None

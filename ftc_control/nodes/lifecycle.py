@@ -40,10 +40,12 @@ one status named after the node (levels and thresholds:
 from __future__ import annotations
 
 import time
+import traceback
 from typing import Any, Sequence
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.context import Context
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 
 from ftc_control.core import diagnostics as dg
@@ -73,10 +75,28 @@ class ManagedNode(LifecycleNode):
         self.configure_error: BaseException | None = None
         self._owned: dict[str, list[Any]] = {g: [] for g in _GROUPS}
         self._finishing = False
+        #: True while activate configures again (structural parameters changed while
+        #: inactive): a node may carry over what it received meanwhile
+        self.reconfiguring = False
         self.thresholds = dg.Thresholds()
         self._loop_times: list[float] = []
         self._window_start = time.perf_counter()
         self._last_event: float | None = None
+        # rclpy's ~/change_state raises (and the process dies) on a transition the current
+        # state does not have; rclcpp answers success false: so does this node
+        service = self._service_change_state
+        served = service.callback
+
+        def change_state(request: Any, response: Any) -> Any:
+            try:
+                return served(request, response)
+            except _rclpy.RCLError as exc:
+                self.get_logger().warning(
+                    f"lifecycle: refused transition {request.transition.id} "
+                    f"{request.transition.label!r} in state {self.state_label()}: {exc}")
+                response.success = False
+                return response
+        service.callback = change_state
         self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
         self.diag_timer = self.create_timer(DIAGNOSTICS_PERIOD, self._publish_diagnostics)
 
@@ -179,7 +199,8 @@ class ManagedNode(LifecycleNode):
             self._configure()
         except Exception as exc:   # noqa: BLE001 - any reason: FAILURE, said in the log
             self.configure_error = exc
-            what = str(exc) if isinstance(exc, FtcError) else f"{type(exc).__name__}: {exc}"
+            what = str(exc) if isinstance(exc, FtcError) else (
+                f"{type(exc).__name__}: {exc}\n{traceback.format_exc()}")
             self.get_logger().error(f"lifecycle: configure failed: {what}; the node stays "
                                     "unconfigured")
             return FAILURE
@@ -192,8 +213,12 @@ class ManagedNode(LifecycleNode):
             if self.params.restructure:
                 self.get_logger().info("lifecycle: structural parameters changed while "
                                        "inactive: configuring again with them")
-                self._cleanup()
-                self._configure()
+                self.reconfiguring = True
+                try:
+                    self._cleanup()
+                    self._configure()
+                finally:
+                    self.reconfiguring = False
             self.active = True
             self._loop_times.clear()
             self._last_event = None
