@@ -8,6 +8,12 @@ scenario into ``OUTPUT/bag/``. With ``--scenario all`` each scenario runs under 
 namespace (``/oftc1/joint_states`` ...), one after the other. Then ``ftc report`` runs on the
 bag: ``OUTPUT/report.md``, ``OUTPUT/metrics.json`` and the figures.
 
+With ``--managed`` the three nodes start unconfigured (``autostart: false``) and the demo is
+their supervisor: it configures all three, activates the plant and the observer, and activates
+the controller once the observer's residual max |q - p̂1| (from its ``/diagnostics``) has stayed
+at most ``--settle-bound`` (default 1e-3 rad) for ``--settle-time`` (default 1 s); each
+transition is printed with its duration, and written to ``OUTPUT/logs/supervisor.log``.
+
 If a node dies, the demo stops the others, names the node, shows the end of its log, and exits
 with status 1. Logs of every node are in ``OUTPUT/logs/``.
 """
@@ -39,6 +45,13 @@ MODULES = {
     "ftc_controller": "ftc_control.nodes.ftc_controller",
     "bag_recorder": "ftc_control.nodes.bag_recorder",
 }
+
+
+#: ``--managed``: the observer's residual bound (rad) and how long it must hold (s).
+SETTLE_BOUND = 1e-3
+SETTLE_TIME = 1.0
+#: ``--managed``: seconds the observer may take to settle once the plant's samples flow.
+SETTLE_TIMEOUT = 60.0
 
 
 class NodeDied(FtcError, RuntimeError):
@@ -92,6 +105,18 @@ def register(sub: Any) -> None:
                         "(1 kHz on the wall clock)")
     p.add_argument("--params", metavar="FILE",
                    help="a params file to run instead of the shipped scenario (one scenario)")
+    p.add_argument("--managed", action="store_true",
+                   help="start the nodes unconfigured (autostart false) and bring them up in "
+                        "order through lifecycle_msgs: configure all three, activate the plant "
+                        "and the observer, then the controller once the observer's residual "
+                        "has settled (--settle-bound, --settle-time); each transition is "
+                        "printed with its duration")
+    p.add_argument("--settle-bound", type=float, default=SETTLE_BOUND, metavar="RAD",
+                   help=f"--managed: the observer's residual max |q - p̂1| (rad) must stay at "
+                        f"most this (default {SETTLE_BOUND:g})")
+    p.add_argument("--settle-time", type=float, default=SETTLE_TIME, metavar="S",
+                   help=f"--managed: ... for this long, by its /diagnostics (default "
+                        f"{SETTLE_TIME:g} s; they come at 1 Hz)")
     p.add_argument("--no-sensitivity", action="store_true",
                    help="skip the offline sensitivity studies in the report")
     p.add_argument("--quiet", action="store_true", help="no progress output")
@@ -141,6 +166,22 @@ class Monitor:
         #: Newest stamp seen per watched topic (ns).
         self.stamps: dict[str, int] = {}
         self.subs: dict[str, Any] = {}
+        #: newest /diagnostics status per node (fully qualified name): (arrival, key/values)
+        self.health: dict[str, list[tuple[float, dict[str, str]]]] = {}
+
+    def watch_diagnostics(self) -> None:
+        """Keep the /diagnostics statuses of the nodes (``health``)."""
+        if "/diagnostics" in self.subs:
+            return
+        from diagnostic_msgs.msg import DiagnosticArray
+
+        def cb(msg: Any) -> None:
+            now = time.monotonic()
+            for st in msg.status:
+                self.health.setdefault(st.name, []).append(
+                    (now, {kv.key: kv.value for kv in st.values}))
+        self.subs["/diagnostics"] = self.node.create_subscription(DiagnosticArray,
+                                                                  "/diagnostics", cb, 50)
 
     def subscribed(self, edges: dict[str, list[str]]) -> bool:
         """Has each listed node subscribed to its topic (``{topic: [node names]}``)?"""
@@ -198,11 +239,15 @@ class Scenario:
     ``done``)."""
 
     def __init__(self, name: str, params: Path, ns: str, duration: float,
-                 trajectory: list[Any] | None) -> None:
+                 trajectory: list[Any] | None, managed: bool = False) -> None:
         self.name, self.params, self.ns, self.trajectory = name, params, ns, trajectory
+        self.managed = managed
         self.ros = ["--ros-args", "--params-file", str(params)]
         if ns:
             self.ros += ["-r", f"__ns:={ns}", "-r", f"/clock:={ns}/clock"]
+        if managed:
+            self.ros += ["-p", "autostart:=false"]
+        self.gate: Any = None     # --managed: the observer's ResidualGate
         self.obs, self.ctl, self.plant = (f"{name}.velocity_observer", f"{name}.ftc_controller",
                                           f"{name}.plant_simulator")
         sc = load_scenario_with(params)
@@ -284,8 +329,76 @@ def warm_shipped_kernels() -> list[Path]:
 MATCH_MARGIN = 0.3
 
 
+class Supervisor:
+    """``--managed``: the lifecycle transitions of each scenario's nodes, through the
+    monitor's node; each is reported (stderr unless quiet, and ``log``) with its duration."""
+
+    def __init__(self, monitor: Monitor, log: Path, *, quiet: bool, bound: float,
+                 hold: float) -> None:
+        self.monitor, self.quiet, self.bound, self.hold = monitor, quiet, bound, hold
+        self.log = open(log, "a", encoding="utf-8")
+        self.t0 = time.monotonic()
+        self.clients: dict[str, Any] = {}
+        monitor.watch_diagnostics()
+
+    def say(self, text: str) -> None:
+        line = f"[{time.monotonic() - self.t0:8.3f} s] {text}"
+        self.log.write(line + "\n")
+        self.log.flush()
+        if not self.quiet:
+            print(f"\nftc demo --managed: {text}", file=sys.stderr)
+
+    def client(self, target: str) -> Any:
+        from ftc_control.nodes.lifecycle_client import LifecycleClient
+        if target not in self.clients:
+            self.clients[target] = LifecycleClient(self.monitor.node, self.monitor.executor,
+                                                   target)
+        return self.clients[target]
+
+    def change(self, target: str, transition: str) -> None:
+        client = self.client(target)
+        if not client.wait(CONNECT_TIMEOUT):
+            raise NodeDied(f"{target}: its lifecycle services did not come up within "
+                           f"{CONNECT_TIMEOUT:g} s")
+        before = client.state()
+        ok, seconds = client.change(transition, timeout=CONNECT_TIMEOUT)
+        after = client.state()
+        self.say(f"{target}: {transition}: {before} -> {after} in {seconds:.3f} s"
+                 + ("" if ok else " (FAILED)"))
+        if not ok:
+            raise NodeDied(f"{target}: {transition} failed (state {after}); see its log")
+
+    def bring_up(self, s: Scenario) -> None:
+        """Configure the three, activate the plant and the observer."""
+        ns = s.ns
+        for node in ("plant_simulator", "velocity_observer", "ftc_controller"):
+            self.change(f"{ns}/{node}", "configure")
+        self.change(f"{ns}/plant_simulator", "activate")
+        self.change(f"{ns}/velocity_observer", "activate")
+        from ftc_control.nodes.lifecycle_client import ResidualGate
+        s.gate = ResidualGate(self.bound, self.hold)
+
+    def settled(self, s: Scenario) -> bool:
+        """Feed the observer's new statuses to the gate; once it holds, activate the
+        controller (True)."""
+        name = f"{s.ns}/velocity_observer"
+        statuses = self.monitor.health.get(name, [])
+        while statuses:
+            now, values = statuses.pop(0)
+            if s.gate.feed(values, now):
+                self.say(f"{name}: residual {s.gate.last:.3g} rad <= {self.bound:g} rad for "
+                         f"{self.hold:g} s: the observer has settled")
+                self.change(f"{s.ns}/ftc_controller", "activate")
+                return True
+        return False
+
+    def close(self) -> None:
+        self.log.close()
+
+
 def run_scenarios(graph: Graph, monitor: Monitor, scenarios: list[Scenario],
-                  progress: Progress, *, side_by_side: bool) -> None:
+                  progress: Progress, *, side_by_side: bool,
+                  supervisor: Supervisor | None = None) -> None:
     """Run the scenarios in the graph (the recorder is up): their observers and controllers
     start, then each plant once its scenario is connected; ``side_by_side`` (lockstep) runs
     them all at once, else one after the other (a realtime loop has the machine to itself).
@@ -306,6 +419,8 @@ def run_scenarios(graph: Graph, monitor: Monitor, scenarios: list[Scenario],
                     s.ros + ["-p", f"max_duration:={float(s.duration)}",
                              "-p", "wait_for_nodes:=[bag_recorder,velocity_observer@joint_states,"
                                    f"{MONITOR}@plant/ground_truth]"])
+        if supervisor is not None:
+            supervisor.bring_up(s)
         if s.trajectory:
             # published before the first sample: the controller takes it in at sample 0, as
             # ftc sim --trajectory does; the recorder subscribes once it sees this publisher
@@ -314,7 +429,8 @@ def run_scenarios(graph: Graph, monitor: Monitor, scenarios: list[Scenario],
 
     def launch(s: Scenario) -> None:
         monitor.watch(f"{s.ns}/plant/ground_truth")   # the plant's go
-        s.state, s.since = "running", time.monotonic()
+        s.state = "settling" if supervisor is not None else "running"
+        s.since = time.monotonic()
 
     while any(s.state != "done" for s in scenarios):
         busy = any(s.state in ("connecting", "running") for s in scenarios)
@@ -346,6 +462,15 @@ def run_scenarios(graph: Graph, monitor: Monitor, scenarios: list[Scenario],
                                            f"by the controller and the recorder within 5 s")
                         continue
                     launch(s)
+            elif s.state == "settling":
+                assert supervisor is not None
+                _check_alive(graph, ["bag_recorder", s.obs, s.ctl, s.plant])
+                if supervisor.settled(s):
+                    s.state, s.since = "running", time.monotonic()
+                elif now - s.since > SETTLE_TIMEOUT:
+                    raise NodeDied(f"{s.name}: the observer's residual did not stay below "
+                                   f"{supervisor.bound:g} rad for {supervisor.hold:g} s within "
+                                   f"{SETTLE_TIMEOUT:g} s (last {s.gate.last:.3g} rad)")
             elif s.state == "running":
                 status = graph.poll().get(s.plant)
                 if status is None:
@@ -429,6 +554,10 @@ def run(args: argparse.Namespace) -> int:
     started = time.monotonic()
     monitor = Monitor()
     graph = Graph(out / "logs", env)
+    supervisor = (Supervisor(monitor, out / "logs" / "supervisor.log", quiet=args.quiet,
+                             bound=getattr(args, "settle_bound", SETTLE_BOUND),
+                             hold=getattr(args, "settle_time", SETTLE_TIME))
+                  if getattr(args, "managed", False) else None)
     live = stages.stage("live graph")
     live.__enter__()
     try:
@@ -436,9 +565,10 @@ def run(args: argparse.Namespace) -> int:
                     ["-o", str(bag), "--exclude", r"(^|/)(rosout|parameter_events)$"])
         progress(0.0)
         scenarios = [Scenario(name, files_of[name], f"/{name}" if namespaced else "",
-                              duration, trajectory) for name, _src in chosen]
+                              duration, trajectory, managed=supervisor is not None)
+                     for name, _src in chosen]
         run_scenarios(graph, monitor, scenarios, progress,
-                      side_by_side=args.mode == "lockstep")
+                      side_by_side=args.mode == "lockstep", supervisor=supervisor)
         progress(1.0)
         codes = graph.stop(["bag_recorder"], grace=10.0)
         if codes["bag_recorder"] != 0:
@@ -457,12 +587,16 @@ def run(args: argparse.Namespace) -> int:
             running.close()
         raise
     finally:
+        if supervisor is not None:
+            supervisor.close()
         monitor.close()
         live.__exit__(None, None, None)
     wall = time.monotonic() - started
     labels = {(f"/{n}" if namespaced else ""): n for n, _ in chosen}
     with stages.stage("reading the bag"):
         runs, latency = runs_from_bag(bag, labels=labels)
+        from ftc_control.report.health import health_from_bag
+        health = health_from_bag(bag)
     for r in runs:
         have = int(r.estimated.sum())
         if have < r.t.shape[0]:
@@ -475,7 +609,8 @@ def run(args: argparse.Namespace) -> int:
             running = ST.start(ST.plan(params, 3.0), workers=os.cpu_count() or 1)
         # the figures are drawn while the studies finish
         files = write_report(runs, out, params=params, mode=args.mode, latency=latency or None,
-                             studies=None if running is None else running.results)
+                             studies=None if running is None else running.results,
+                             health=health)
     if running is not None:
         stages.beside(f"{running.simulations} studies", running.seconds)
     if not args.quiet:

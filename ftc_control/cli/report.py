@@ -15,7 +15,8 @@ def register(sub: Any) -> None:
                     "bag: /plant/ground_truth, /ftc_controller/reference and "
                     "/velocity_observer/joint_states, at the root or under one namespace per "
                     "scenario (as 'ftc demo --scenario all' records them). Works for bags of "
-                    "lockstep and realtime runs and for replayed ones.",
+                    "lockstep and realtime runs and for replayed ones. With /diagnostics in "
+                    "the bag, report.md has a table of each node's worst health level.",
         epilog="example: ftc report runs/demo/bag --output runs/demo_report")
     p.add_argument("bag", metavar="BAG_DIR", help="rosbag2 bag directory (or .mcap file)")
     p.add_argument("--output", metavar="DIR",
@@ -41,13 +42,16 @@ def run(args: argparse.Namespace) -> int:
 
     bag = Path(args.bag)
     out = Path(args.output) if args.output else default_output(bag)
+    from ftc_control.report.health import health_from_bag
     runs, latency = runs_from_bag(bag)
+    health = health_from_bag(bag)
     params = {}
     for f in args.params:
         sc = load_scenario(f)
         params[sc.name] = sc
     mode = "realtime" if latency else "bag"
-    files = write_report(runs, out, params=params or None, mode=mode, latency=latency or None)
+    files = write_report(runs, out, params=params or None, mode=mode, latency=latency or None,
+                         health=health)
     for f in files:
         print(f"wrote {f}", file=sys.stderr)
     return 0

@@ -52,7 +52,9 @@ class Thresholds:
         Age of the newest command (s): above the node's command timeout WARN, above this
         ERROR.
     residual_warn, residual_error : float
-        Observer residual max |q - p̂1| over the window (rad): > 1e-3 WARN, > 1e-2 ERROR.
+        Observer residual max |q - p̂1| over the window (rad): > 0.05 WARN, > 0.2 ERROR (an
+        estimate that lost the arm; the paper's OFTC1 transient with observer (27) and its
+        gains reaches 0.043 rad in ``ftc demo``).
     saturation_error : float
         Share of the window's torques at the ``max_effort`` limit: any WARN, >= 0.5 ERROR.
     """
@@ -66,8 +68,8 @@ class Thresholds:
     rate_error: float = 0.5
     stale_s: float = 2.0
     command_age_error_s: float = 1.0
-    residual_warn: float = 1e-3
-    residual_error: float = 1e-2
+    residual_warn: float = 0.05
+    residual_error: float = 0.2
     saturation_error: float = 0.5
 
 
@@ -98,7 +100,7 @@ class LoopWindow:
 
 def loop_window(times: Sequence[float] | np.ndarray, start: float, now: float,
                 period_s: float, late_factor: float = Thresholds.late_factor,
-                previous: float | None = None) -> LoopWindow:
+                previous: float | None = None, since: float | None = None) -> LoopWindow:
     """The loop figures of the events at ``times`` (s, wall clock, ascending) in ``[start, now]``.
 
     Parameters
@@ -113,6 +115,9 @@ def loop_window(times: Sequence[float] | np.ndarray, start: float, now: float,
         A period longer than ``late_factor * period_s`` is late.
     previous : float, optional
         The last event before the window (s): the first period runs from it.
+    since : float, optional
+        When the loop could first have had an event (s, the activation): with no event
+        yet, ``idle_s`` counts from it.
 
     Returns
     -------
@@ -120,7 +125,7 @@ def loop_window(times: Sequence[float] | np.ndarray, start: float, now: float,
     """
     t = np.asarray(times, dtype=float)
     span = max(now - start, 1e-9)
-    last = float(t[-1]) if t.size else previous
+    last = float(t[-1]) if t.size else (previous if previous is not None else since)
     idle = now - last if last is not None else math.inf
     if previous is not None:
         t = np.concatenate(([previous], t))
@@ -158,6 +163,9 @@ class Health:
         Share of the window's torques at the limit.
     observer_residual : float, optional
         max over the window and the joints of |q - p̂1| (rad).
+    waiting : str, optional
+        Active, but the loop has not started (the plant waits for its first torque): WARN
+        with this text, and the loop figures are not judged.
     """
 
     lifecycle_state: str
@@ -172,6 +180,7 @@ class Health:
     saturation_count: int | None = None
     saturated_share: float | None = None
     observer_residual: float | None = None
+    waiting: str | None = None
 
 
 def _fmt(x: float | int | None, scale: float = 1.0, digits: int = 4) -> str:
@@ -211,6 +220,9 @@ def evaluate(h: Health, th: Thresholds = Thresholds()) -> tuple[int, str, list[t
     if h.lifecycle_state != "active":
         return OK, h.lifecycle_state, values
     found: list[tuple[int, str]] = []
+    if h.waiting is not None:
+        found.append((WARN, h.waiting))
+        loop = None
     if loop is not None and loop.idle_s >= th.stale_s:
         found.append((STALE, f"no loop event for {_fmt(loop.idle_s, digits=3)} s"))
     if h.realtime and loop is not None and loop.count:

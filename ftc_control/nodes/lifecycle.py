@@ -82,6 +82,7 @@ class ManagedNode(LifecycleNode):
         self._loop_times: list[float] = []
         self._window_start = time.perf_counter()
         self._last_event: float | None = None
+        self._activated = time.perf_counter()
         # rclpy's ~/change_state raises (and the process dies) on a transition the current
         # state does not have; rclcpp answers success false: so does this node
         service = self._service_change_state
@@ -222,7 +223,7 @@ class ManagedNode(LifecycleNode):
             self.active = True
             self._loop_times.clear()
             self._last_event = None
-            self._window_start = time.perf_counter()
+            self._window_start = self._activated = time.perf_counter()
             self.activate_node()
         except Exception as exc:   # noqa: BLE001
             self.active = False
@@ -290,7 +291,7 @@ class ManagedNode(LifecycleNode):
         times, self._loop_times = self._loop_times, []
         period = 1.0 / float(self.params.values.get("rate_hz", 1000.0))
         win = dg.loop_window(times, self._window_start, now, period,
-                             self.thresholds.late_factor, self._last_event)
+                             self.thresholds.late_factor, self._last_event, self._activated)
         if times:
             self._last_event = times[-1]
         self._window_start = now

@@ -165,7 +165,10 @@ class PlantSimulator(ManagedNode):
         return dg.Health(self.state_label(), not self.lockstep, float(self.p["rate_hz"]), win,
                          late_share=late, command_age_s=age,
                          command_timeout_s=None if self.lockstep else self.command_timeout,
-                         held_commands=self.late, refused_commands=self.refused)
+                         held_commands=self.late, refused_commands=self.refused,
+                         waiting=None if self.answered else
+                         "waiting for the first torque (sample 0 sent every "
+                         f"{RESEND_PERIOD:g} s)")
 
     def _ready(self) -> bool:
         """Have the nodes of ``wait_for_nodes`` subscribed (each to its topics of the plant),

@@ -177,8 +177,8 @@ def write_report(runs: Sequence[RunData], outdir: Path, *,
                  latency: Mapping[str, Mapping[str, float]] | None = None,
                  sensitivity_duration: float = 3.0,
                  studies: Mapping[tuple[Hashable, ...], RunData]
-                 | Callable[[], Mapping[tuple[Hashable, ...], RunData]] | None = None
-                 ) -> list[Path]:
+                 | Callable[[], Mapping[tuple[Hashable, ...], RunData]] | None = None,
+                 health: Sequence[Any] | None = None) -> list[Path]:
     """Write ``metrics.json``, figures and ``report.md`` into ``outdir``; returns the files.
 
     Parameters
@@ -199,6 +199,9 @@ def write_report(runs: Sequence[RunData], outdir: Path, *,
         ``sensitivity_duration``, by key, when the caller ran them (``ftc sim`` does, beside
         its main run), or a function that waits for them (called while the figures are
         drawn); default: run here.
+    health : sequence of HealthRow, optional
+        The nodes' /diagnostics over the run (:func:`ftc_control.report.health.health_rows`):
+        a table of the worst levels, and ``diagnostics`` in metrics.json.
     """
     outdir.mkdir(parents=True, exist_ok=True)
     jobs: list[tuple[Any, tuple[Any, ...]]] = [(run_figures, (run, outdir)) for run in runs]
@@ -236,6 +239,13 @@ def write_report(runs: Sequence[RunData], outdir: Path, *,
         doc["sensitivity_offline"] = sens
     if latency:
         doc["latency"] = {k: dict(v) for k, v in latency.items()}
+    if health:
+        from ftc_control.core.diagnostics import LEVEL_NAMES
+        doc["diagnostics"] = {r.name: {"worst": LEVEL_NAMES[r.worst], "worst_at_s": r.worst_t,
+                                       "message": r.message,
+                                       "reports": {LEVEL_NAMES[k]: v for k, v in
+                                                   sorted(r.counts.items())},
+                                       "lifecycle_states": list(r.states)} for r in health}
     mpath = outdir / "metrics.json"
     mpath.write_text(json.dumps(doc, indent=2))
     files.append(mpath)
@@ -384,6 +394,9 @@ def write_report(runs: Sequence[RunData], outdir: Path, *,
                        "slow or too busy for it, and these runs are not what the scenario gives "
                        "at its rate."]
         md.append("")
+    if health:
+        from ftc_control.report.health import health_table
+        md += health_table(list(health))
     md += ["## Files", ""] + [f"- `{f.name}`" for f in files if f.suffix == ".png"] + \
           ["- `metrics.json`", "- `bag/` (open in Foxglove or PlotJuggler; `ftc bag info`)", ""]
     rpath = outdir / "report.md"
