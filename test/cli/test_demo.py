@@ -210,3 +210,37 @@ def test_late_realtime_loops_are_named(latency, expected) -> None:
     assert len(got) == len(expected)
     for text, start in zip(got, expected):
         assert text.startswith(start) and "did not keep the rate" in text
+
+
+def test_managed_demo_brings_the_graph_up_in_order(tmp_path: Path, ros_env: dict) -> None:
+    """`ftc demo --managed`: the nodes start unconfigured; the supervisor configures all
+    three, activates the plant and the observer, and the controller only after the
+    observer's residual bound held; every transition is in its log with a duration, and the
+    run is the one `ftc demo` gives without --managed (lockstep: the same metrics as the
+    offline simulation of the same file)."""
+    out = tmp_path / "managed"
+    r = _ftc(["demo", "--managed", "--scenario", "oftc1", "--duration", "0.4", "--output",
+              str(out), "--no-sensitivity"], ros_env)
+    assert r.returncode == 0, r.stderr[-3000:]
+    lines = (out / "logs" / "supervisor.log").read_text().splitlines()
+    steps = [(line.split("] ", 1)[1].split(":")[0], line.split(": ")[1]) for line in lines
+             if " -> " in line]
+    assert steps == [("/plant_simulator", "configure"), ("/velocity_observer", "configure"),
+                     ("/ftc_controller", "configure"), ("/plant_simulator", "activate"),
+                     ("/velocity_observer", "activate"), ("/ftc_controller", "activate")], lines
+    settled = next(i for i, line in enumerate(lines) if "the observer has settled" in line)
+    activated = next(i for i, line in enumerate(lines) if "/ftc_controller: activate" in line)
+    assert settled < activated
+    assert all(" in " in line and line.rstrip().endswith(" s") for line in lines if " -> " in line)
+    assert "ftc demo --managed: /ftc_controller: activate: inactive -> active in" in r.stderr
+    for node in ("plant_simulator", "velocity_observer", "ftc_controller"):
+        assert "unconfigured (autostart false)" in (out / "logs" / f"oftc1.{node}.log").read_text()
+    from ftc_control.core.simulation.closed_loop import simulate
+    from ftc_control.core.simulation.scenario import load_scenario_with, scenario_path
+    ref = simulate(load_scenario_with(scenario_path("oftc1")), 0.4)
+    msgs = _read_bag(out / "bag")
+    by_stamp = {m.header.stamp.sec * 10**9 + m.header.stamp.nanosec: m.position
+                for m in msgs["/plant/ground_truth"]}
+    q = np.array([by_stamp[s] for s in sorted(by_stamp)])
+    np.testing.assert_allclose(q, ref.q, atol=1e-9)
+    assert "/diagnostics" in msgs and "## Health (/diagnostics)" in (out / "report.md").read_text()
