@@ -567,8 +567,30 @@ class _SignalStop:
 STOP_DEADLINE = 1.2
 
 
+#: Environment variable naming the executor of :func:`run_node` (``fast``: FastSpinner, the
+#: default; ``events``: rclpy's experimental EventsExecutor); for ``bench/bench_executor.py``.
+EXECUTOR_ENV = "FTC_EXECUTOR"
+
+
+def events_executor(node: Node) -> Executor:
+    """rclpy's ``EventsExecutor`` on the node's context (spun with finite timeouts only: in
+    rclpy 7.1 an unbounded spin takes a core and runs nothing)."""
+    from rclpy.experimental.events_executor import EventsExecutor
+    return EventsExecutor(context=node.context)
+
+
+def default_executor_factory() -> Callable[[Node], Executor]:
+    """The executor :func:`run_node` uses: :data:`EXECUTOR_ENV`, else FastSpinner."""
+    choice = os.environ.get(EXECUTOR_ENV, "fast").strip().lower() or "fast"
+    if choice == "fast":
+        return FastSpinner
+    if choice == "events":
+        return events_executor
+    raise FtcError(f"{EXECUTOR_ENV}: expected 'fast' or 'events', got {choice!r}")
+
+
 def run_node(build: Callable[[Context], Node], args: Optional[Sequence[str]] = None, *,
-             executor_factory: Callable[[Node], Executor] = FastSpinner,
+             executor_factory: Optional[Callable[[Node], Executor]] = None,
              stop_deadline: Optional[float] = None,
              teardown_deadline: Optional[float] = None) -> int:
     """Run one node until SIGINT/SIGTERM; the body of every node's ``main()``.
@@ -583,7 +605,8 @@ def run_node(build: Callable[[Context], Node], args: Optional[Sequence[str]] = N
     args : sequence of str, optional
         Command line without the program name (default ``sys.argv[1:]``).
     executor_factory : callable(Node) -> Executor
-        Defaults to :class:`FastSpinner`.
+        Defaults to :func:`default_executor_factory` (:class:`FastSpinner` unless
+        ``FTC_EXECUTOR=events``).
     stop_deadline : float or None
         After SIGINT/SIGTERM, or once the spin has ended, the process ends within this many
         seconds, whatever holds it up (see :class:`_SignalStop`). For a process's entry
@@ -631,14 +654,19 @@ def run_node(build: Callable[[Context], Node], args: Optional[Sequence[str]] = N
         # the collector's reach, so that its full passes in the loop scan only what the loop made
         gc.collect()
         gc.freeze()
-        executor = executor_factory(node)
+        executor = (executor_factory or default_executor_factory())(node)
         if executor.get_nodes() == []:
             executor.add_node(node)
         try:
-            if stopper is not None:
-                executor.spin_until_future_complete(stopper.future)
-            else:
-                executor.spin()
+            if isinstance(executor, FastSpinner):
+                if stopper is not None:
+                    executor.spin_until_future_complete(stopper.future)
+                else:
+                    executor.spin()
+            else:   # rclpy's executors: finite timeouts (EventsExecutor needs them)
+                stop = stopper.future if stopper is not None else Future()
+                while not stop.done() and context.ok():
+                    executor.spin_until_future_complete(stop, timeout_sec=0.1)
         except (KeyboardInterrupt, ExternalShutdownException):
             pass
         except FtcError as exc:
