@@ -136,6 +136,8 @@ def main() -> int:
     ap.add_argument("--duration", type=float, default=3.0, help="simulated s per run")
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--json", metavar="FILE", help="also write the raw figures here")
+    ap.add_argument("--modes", nargs="+", choices=("lockstep", "realtime"),
+                    default=["lockstep", "realtime"])
     ap.add_argument("--baseline", metavar="DIR",
                     help="a source tree of the package before issue 26: adds the set-up "
                          "'plain' (its plain nodes; no lifecycle services, so no probe)")
@@ -148,16 +150,21 @@ def main() -> int:
     try:
         for rep in range(args.repeat):
             for ex in setups:
-                log, _ = run_once(ex, args.scenario, "lockstep", args.duration,
-                                  tmp / f"{rep}_{ex}_ls", None, args.baseline)
-                m = RATE.search(log)
-                raw[ex].setdefault("lockstep_steps_per_s", []).append(
-                    float(m.group(1)) if m else float("nan"))
+                r = raw[ex]
+                if "lockstep" in args.modes:
+                    log, _ = run_once(ex, args.scenario, "lockstep", args.duration,
+                                      tmp / f"{rep}_{ex}_ls", None, args.baseline)
+                    m = RATE.search(log)
+                    r.setdefault("lockstep_steps_per_s", []).append(
+                        float(m.group(1)) if m else float("nan"))
+                if "realtime" not in args.modes:
+                    print(f"run {rep + 1}/{args.repeat} {ex:6s}: " + ", ".join(
+                        f"{k} {v[-1]:.4g}" for k, v in r.items()), file=sys.stderr, flush=True)
+                    continue
                 log, probe = run_once(ex, args.scenario, "realtime", args.duration,
                                       tmp / f"{rep}_{ex}_rt",
                                       None if ex == "plain" else prober, args.baseline)
                 m = LATENCY.search(log)
-                r = raw[ex]
                 r.setdefault("realtime_p50_ms", []).append(float(m.group(1)) if m else np.nan)
                 r.setdefault("realtime_p99_ms", []).append(float(m.group(2)) if m else np.nan)
                 r.setdefault("realtime_late_pct", []).append(float(m.group(3)) if m else np.nan)

@@ -35,7 +35,21 @@ _TICK = os.sysconf("SC_CLK_TCK")
 
 
 def cpu_s(pid: int) -> float:
-    """utime + stime of ``pid`` (s), from /proc/PID/stat (fields 14 and 15)."""
+    """CPU time of every thread of ``pid`` so far (s): the sum of the first field of
+    /proc/PID/task/TID/schedstat (ns on the CPU, exact), not /proc/PID/stat's utime + stime
+    (sampled at the scheduler tick, which at a 1 kHz loop charges whoever the tick finds)."""
+    total = 0
+    for tid in os.listdir(f"/proc/{pid}/task"):
+        try:
+            with open(f"/proc/{pid}/task/{tid}/schedstat", "rb") as f:
+                total += int(f.read().split()[0])
+        except (OSError, ValueError, IndexError):
+            continue   # a thread that just ended
+    return total * 1e-9
+
+
+def cpu_tick_s(pid: int) -> float:
+    """utime + stime of ``pid`` (s), from /proc/PID/stat (fields 14 and 15), for comparison."""
     with open(f"/proc/{pid}/stat", "rb") as f:
         stat = f.read()
     fields = stat[stat.rindex(b")") + 2:].split()
@@ -72,13 +86,15 @@ def run_once(args: argparse.Namespace, logdir: Path) -> dict[str, float]:
         time.sleep(args.skip)
         t1 = time.monotonic()
         c1 = {n: cpu_s(p.proc.pid) for n, p in procs.items()}
+        k1 = {n: cpu_tick_s(p.proc.pid) for n, p in procs.items()}
         time.sleep(args.window)
         t2 = time.monotonic()
         c2 = {n: cpu_s(p.proc.pid) for n, p in procs.items()}
+        k2 = {n: cpu_tick_s(p.proc.pid) for n, p in procs.items()}
         periods = (t2 - t1) * 1000.0
         for n in procs:
             out[f"{n}_us_per_period"] = 1e6 * (c2[n] - c1[n]) / periods
-            out[f"{n}_core_share"] = (c2[n] - c1[n]) / (t2 - t1)
+            out[f"{n}_us_per_period_stat"] = 1e6 * (k2[n] - k1[n]) / periods
         g.wait("plant_simulator", timeout=args.duration * 20 + 120)
         g.stop()
         m = LATENCY.search(plant_log.read_text())

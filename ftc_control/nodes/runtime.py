@@ -27,6 +27,19 @@ Two pieces:
     looked at ten times a second rather than on every wake; with nothing to
     do, the loop sleeps in ``rcl_wait`` and wakes at that rate only.
 
+    Measured against rclpy's ``EventsExecutor`` (issue 26, ``bench/bench_executor.py``: the
+    three lifecycle nodes of oftc1, 3 s simulated per run, fast / events interleaved run by
+    run, three pairs, on the shared 2-core machine with five other engineers' work on it):
+    realtime 1 kHz p50 latency 0.31-0.35 ms with FastSpinner against 0.44-0.46 ms with
+    EventsExecutor in every pair (median 0.345 against 0.452 ms, events 31 % worse), p99
+    0.61-0.65 against 0.59-0.61 ms (events 7 % better), late periods 0.03-0.17 % against
+    0.10-0.27 %; the lifecycle services answered ``~/get_state`` while the loop ran in a
+    median 1.00 against 1.05 ms. Lockstep steps per second spread from 192 to 895 between
+    runs of the same set-up (median 489 against 652): the machine's load, not the executor,
+    decided them. EventsExecutor is not within 5 % of FastSpinner on the realtime loop's
+    median latency and late share, so by the issue's rule the nodes keep FastSpinner (and
+    ``FTC_EXECUTOR=events`` selects the other for measurements).
+
     Callback groups are not consulted: everything runs in the spinning thread,
     one callback at a time (what a ``MutuallyExclusiveCallbackGroup`` would
     give). Entities must not be destroyed from *another* thread while it
