@@ -34,8 +34,9 @@ Two pieces:
     EventsExecutor in every pair (median 0.345 against 0.452 ms, events 31 % worse), p99
     0.61-0.65 against 0.59-0.61 ms (events 7 % better), late periods 0.03-0.17 % against
     0.10-0.27 %; the lifecycle services answered ``~/get_state`` while the loop ran in a
-    median 1.00 against 1.05 ms. Lockstep steps per second spread from 192 to 895 between
-    runs of the same set-up (median 489 against 652): the machine's load, not the executor,
+    median 1.00 against 1.05 ms. Lockstep steps per second spread from 192 to 2213 between
+    runs of the same set-up (eight interleaved pairs, 2-3 s simulated: medians 652 against
+    577 steps/s, the pairs' ratios from 0.35 to 2.5): the machine's load, not the executor,
     decided them. EventsExecutor is not within 5 % of FastSpinner on the realtime loop's
     median latency and late share, so by the issue's rule the nodes keep FastSpinner (and
     ``FTC_EXECUTOR=events`` selects the other for measurements).
