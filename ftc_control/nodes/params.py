@@ -288,6 +288,15 @@ class ParameterBinding:
         return obj
 
 
+def _in_descriptor_range(desc: ParameterDescriptor, value: Any) -> bool:
+    """Whether a scalar ``value`` lies in the descriptor's closed range (rclpy's check)."""
+    ranges = list(desc.floating_point_range) + list(desc.integer_range)
+    if not ranges or isinstance(value, (list, str, bool)):
+        return True
+    r = ranges[0]
+    return r.from_value <= value <= r.to_value
+
+
 def declare_table(node: Node, table: Sequence[ParamSpec],
                   validator: Callable[[dict[str, Any]], Any],
                   apply: Optional[Callable[[Any], None]] = None, *,
@@ -367,6 +376,16 @@ def declare_table(node: Node, table: Sequence[ParamSpec],
     for spec in table:
         value = candidate[spec.name]
         desc = descriptor_for(spec, lifecycle=state is not None)
+        if state is not None and value is not None and not _in_descriptor_range(desc, value):
+            # a lifecycle node declares now and validates at configure: a value outside the
+            # descriptor's range (rclpy would refuse to declare it) is reported there
+            try:
+                spec.check(value)
+                binding.startup_errors.append(FtcParameterError(
+                    spec.name, f"expected a value in {spec.range_text()}, got {value!r}"))
+            except FtcParameterError as exc:
+                binding.startup_errors.append(exc)
+            value = _coerce(spec, spec.default)
         if isinstance(value, list) and not value:
             # rclpy would type [] as a byte array: declare by type, then set it (a read-only
             # parameter refuses the set, so it becomes read-only after the set).
