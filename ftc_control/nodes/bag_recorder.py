@@ -249,7 +249,8 @@ class BagRecorder(Node):
             return
         holder: list[Any] = []
         self._subs[topic] = holder  # reserved before the callback can run
-        if _stamped(cls, msgtype):
+        # /diagnostics: every node's status at 1 Hz on one topic, no sampled stream to have gaps
+        if _stamped(cls, msgtype) and msgtype != "diagnostic_msgs/msg/DiagnosticArray":
             self._gaps[topic] = GapTracker()
         events = SubscriptionEventCallbacks(
             message_lost=lambda info, topic=topic: self._on_lost(topic, info))
