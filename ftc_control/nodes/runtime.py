@@ -37,9 +37,19 @@ Two pieces:
     median 1.00 against 1.05 ms. Lockstep steps per second spread from 192 to 2213 between
     runs of the same set-up (eight interleaved pairs, 2-3 s simulated: medians 652 against
     577 steps/s, the pairs' ratios from 0.35 to 2.5): the machine's load, not the executor,
-    decided them. EventsExecutor is not within 5 % of FastSpinner on the realtime loop's
-    median latency and late share, so by the issue's rule the nodes keep FastSpinner (and
-    ``FTC_EXECUTOR=events`` selects the other for measurements).
+    decided them. A later batch in a quieter hour (load 2, four pairs, 2 s each) gave
+    events / fast: lockstep 3004 / 2924 steps/s (1.03), realtime p50 0.356 / 0.385 ms, p99
+    0.609 / 0.665 ms, late 0.13 / 0.15 %, ``~/get_state`` median 1.07 / 1.03 ms. Pooled over
+    all pairs the figures the issue names (lockstep steps/s, late share, p99, the services)
+    are within 5 % or better for EventsExecutor; its p50 is not (26 % worse, pooled).
+
+    The rule would switch; the switch was tried (``FTC_EXECUTOR`` defaulting to ``events``)
+    and the node tests failed with it: a lockstep graph that never started
+    (test_graph_trajectory), the lockstep graph across network namespaces
+    (test_hosts, both discovery set-ups), and the recorder ending with status 1 on
+    ``SystemError: null argument to internal routine`` from EventsExecutor's
+    ``spin_until_future_complete`` at shutdown (test_diagnostics). So the nodes keep
+    FastSpinner until those are understood; ``FTC_EXECUTOR=events`` selects the other.
 
     Callback groups are not consulted: everything runs in the spinning thread,
     one callback at a time (what a ``MutuallyExclusiveCallbackGroup`` would
