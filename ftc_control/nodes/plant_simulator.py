@@ -35,6 +35,7 @@ periods late.
 """
 from __future__ import annotations
 
+import math
 import sys
 import time
 from collections import deque
@@ -43,7 +44,6 @@ from typing import Any, Sequence
 import numpy as np
 from rclpy.context import Context
 from rclpy.duration import Duration
-from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
@@ -57,21 +57,33 @@ from ftc_control.nodes.common import (PUBLISH, Throttle, all_finite, bind_parame
 from ftc_control.messages.joint_state import (JointSelector, JointStateEncoder,
                                               decode_float64_multi_array, decode_joint_state,
                                               encode_clock, encode_float64_multi_array)
+from ftc_control.nodes.lifecycle import ManagedNode
 from ftc_control.nodes.runtime import STOP_DEADLINE, run_node
+from ftc_control.core import diagnostics as dg
 
 RESEND_PERIOD = 0.2
 #: Seconds the nodes to wait for must stay connected before the first sample goes out.
 SETTLE = 0.1
 
 
-class PlantSimulator(Node):
-    """The plant node; the numerics are :class:`ftc_control.core.simulation.closed_loop.Plant`."""
+class PlantSimulator(ManagedNode):
+    """The plant node; the numerics are :class:`ftc_control.core.simulation.closed_loop.Plant`.
+
+    A lifecycle node (:mod:`ftc_control.nodes.lifecycle`): configure builds the plant and
+    its publishers, activate publishes the first sample; inactive, it neither steps nor
+    publishes (its simulated time stands still) and ignores torques.
+    """
 
     def __init__(self, *, context: Context | None = None, cli_args: Sequence[str] | None = None
                  ) -> None:
+        self._given_args = list(cli_args or [])     # where relative model paths resolve
         super().__init__("plant_simulator", context=context, cli_args=cli_args)
         self.params = bind_parameters(self, "plant_simulator", self._build, self._apply,
-                                      cli_args=cli_args)
+                                      cli_args=cli_args, state=self.state_label)
+        self.start()
+
+    def configure_node(self) -> None:
+        """What the constructor of a plain node did: the plant, its state, its entities."""
         self.p: dict[str, Any] = dict(self.params.values)
         self.plant: Plant = self.params.current
         self.joints = list(self.p["joints"])
@@ -85,10 +97,9 @@ class PlantSimulator(Node):
         # in /joint_states (position, velocity, effort), as joint_state_broadcaster does
         self.command_topic = str(self.p["command_topic"])
         self.refusal_kinds: set[str] = set()          # each kind of bad command logged once
-        self.refused = 0
         # the node's values hold the paths as given; the checked set has them resolved
         self.hardware = (hardware_joints(validate_node(
-            "plant_simulator", self.p, params_file_dirs(list(sys.argv) + list(cli_args or []))),
+            "plant_simulator", self.p, params_file_dirs(list(sys.argv) + self._given_args)),
             self.plant.arm) if self.command_topic else [(j, None) for j in self.joints])
         self.hw_names = [name for name, _ in self.hardware]
         self.hw_index = np.array([self.hw_names.index(j) for j in self.joints], dtype=np.intp)
@@ -147,6 +158,9 @@ class PlantSimulator(Node):
             self.period_s = stamp_seconds(self.plant.period_ns)
             self.timer = self.create_timer(self.period_s, self._tick)
             self.create_timer(1.0, self._publish_latency)
+        self.refused = 0                          # torque messages ignored, commands refused
+        self.last_torque_wall: float | None = None
+        self._reported = (0, 0)                   # (late, periods) at the last report
         engine = ("MuJoCo" if self.p["engine"] == "mujoco"
                   else f"{self.plant.substeps} RK4 substeps")
         command = (f"Float64MultiArray commands on {self.sub_tau.topic_name} (held between "
@@ -155,8 +169,33 @@ class PlantSimulator(Node):
         self.get_logger().info(
             f"plant_simulator: {self.p['scenario']}, {self.p['timing_mode']} at "
             f"{self.p['rate_hz']:g} Hz, {engine}, joints {self.joints}, {command}")
+
+    def activate_node(self) -> None:
+        """Publish the current sample (the first at start-up) when the nodes waited for are
+        there; from here on the loop runs."""
         if self._ready():
             self._publish_state()
+
+    def health(self) -> dg.Health:
+        """Loop rate and periods of the steps; realtime: late periods (whose torque missed
+        them), the newest command's age; held (late) periods and refused torques."""
+        win = self.take_window()
+        late = None
+        if not self.lockstep:
+            dl, dp = self.late - self._reported[0], self.periods - self._reported[1]
+            self._reported = (self.late, self.periods)
+            late = dl / dp if dp else None
+        age = None
+        if not self.lockstep and self.answered and self.active:
+            age = (time.perf_counter() - self.last_torque_wall
+                   if self.last_torque_wall is not None else math.inf)
+        return dg.Health(self.state_label(), not self.lockstep, float(self.p["rate_hz"]), win,
+                         late_share=late, command_age_s=age,
+                         command_timeout_s=None if self.lockstep else self.command_timeout,
+                         held_commands=self.late, refused_commands=self.refused,
+                         waiting=None if self.answered else
+                         "waiting for the first torque (sample 0 sent every "
+                         f"{RESEND_PERIOD:g} s)")
 
     def _ready(self) -> bool:
         """Have the nodes of ``wait_for_nodes`` subscribed (each to its topics of the plant),
@@ -207,7 +246,8 @@ class PlantSimulator(Node):
         q_meas = self.plant.measure(st.k, st.q)
         vel = st.v if self.p["publish_velocity"] else self.empty
         eff = self.applied if self.p["publish_effort"] else self.empty
-        self.published_wall[s] = time.perf_counter()
+        self.published_wall[s] = now = time.perf_counter()
+        self._loop_times.append(now)
         if len(self.published_wall) > 64:
             self.published_wall.pop(next(iter(self.published_wall)))
         # the measurement first: it starts the critical path of the loop
@@ -257,9 +297,11 @@ class PlantSimulator(Node):
             msg = decode_joint_state(data)
             tau = self.selector.select(msg, "effort")
         except FtcInputError as exc:
+            self.refused += 1
             self.warn.warn("torque", f"ignoring torque message: {exc}")
             return None
         if tau is None or not all_finite(tau):
+            self.refused += 1
             self.warn.warn("torque", f"ignoring torque message without finite efforts for "
                                      f"{self.joints}: {None if tau is None else tau.tolist()}")
             return None
@@ -294,12 +336,14 @@ class PlantSimulator(Node):
     def _on_command(self, data: bytes) -> None:
         """ros2_control's interface: a command carries no stamp, so it answers the newest
         sample (lockstep: the one the loop waits on; realtime: applied from its arrival)."""
-        if self.done:
+        if not self.active or self.done:
             return
         tau = self._decode_command(data)
         self._take(self.state.stamp_ns, tau)
 
     def _on_torque(self, data: bytes) -> None:
+        if not self.active:
+            return
         got = self._decode_torque(data)
         if got is None or self.done:
             return
@@ -307,6 +351,7 @@ class PlantSimulator(Node):
 
     def _take(self, stamp: int, tau: np.ndarray) -> None:
         if stamp > self.state.stamp_ns:
+            self.refused += 1
             self.warn.warn("future", f"ignoring torque stamped {stamp * 1e-9:.9g} s: it answers "
                                      f"no sample published yet (newest "
                                      f"{self.state.stamp_ns * 1e-9:.9g} s)")
@@ -326,7 +371,7 @@ class PlantSimulator(Node):
             self.state = self.plant.step(self.state, self.applied)
             self._publish_state()
         else:
-            now = time.perf_counter()
+            now = self.last_torque_wall = time.perf_counter()
             if not self.answered:
                 if stamp != self.state.stamp_ns:
                     return
@@ -356,6 +401,8 @@ class PlantSimulator(Node):
         measurement is then sent again, and the observer and the controller answer a repeat
         the way they answered the original.
         """
+        if not self.active:
+            return
         if self.answered:
             if not self.lockstep:
                 self.resend.cancel()   # realtime: the clock runs, nothing is re-sent
@@ -378,7 +425,7 @@ class PlantSimulator(Node):
 
     # --- realtime -----------------------------------------------------------------------
     def _tick(self) -> None:
-        if self.done or self._finish_if_done():
+        if not self.active or self.done or self._finish_if_done():
             return
         if not self.answered:   # wait_for_controller: the clock starts at the first answer
             return
@@ -466,6 +513,8 @@ class PlantSimulator(Node):
 
     def before_shutdown(self) -> None:
         """Log the loop statistics of a realtime run (once)."""
+        if not self.configured:
+            return
         if self.refused and not getattr(self, "_said_refused", False):
             self._said_refused = True
             self.get_logger().info(f"plant_simulator: {self.refused} commands refused (the "

@@ -27,6 +27,30 @@ Two pieces:
     looked at ten times a second rather than on every wake; with nothing to
     do, the loop sleeps in ``rcl_wait`` and wakes at that rate only.
 
+    Measured against rclpy's ``EventsExecutor`` (issue 26, ``bench/bench_executor.py``: the
+    three lifecycle nodes of oftc1, 3 s simulated per run, fast / events interleaved run by
+    run, three pairs, on the shared 2-core machine with five other engineers' work on it):
+    realtime 1 kHz p50 latency 0.31-0.35 ms with FastSpinner against 0.44-0.46 ms with
+    EventsExecutor in every pair (median 0.345 against 0.452 ms, events 31 % worse), p99
+    0.61-0.65 against 0.59-0.61 ms (events 7 % better), late periods 0.03-0.17 % against
+    0.10-0.27 %; the lifecycle services answered ``~/get_state`` while the loop ran in a
+    median 1.00 against 1.05 ms. Lockstep steps per second spread from 192 to 2213 between
+    runs of the same set-up (eight interleaved pairs, 2-3 s simulated: medians 652 against
+    577 steps/s, the pairs' ratios from 0.35 to 2.5): the machine's load, not the executor,
+    decided them. A later batch in a quieter hour (load 2, four pairs, 2 s each) gave
+    events / fast: lockstep 3004 / 2924 steps/s (1.03), realtime p50 0.356 / 0.385 ms, p99
+    0.609 / 0.665 ms, late 0.13 / 0.15 %, ``~/get_state`` median 1.07 / 1.03 ms. Pooled over
+    all pairs the figures the issue names (lockstep steps/s, late share, p99, the services)
+    are within 5 % or better for EventsExecutor; its p50 is not (26 % worse, pooled).
+
+    The rule would switch; the switch was tried (``FTC_EXECUTOR`` defaulting to ``events``)
+    and the node tests failed with it: a lockstep graph that never started
+    (test_graph_trajectory), the lockstep graph across network namespaces
+    (test_hosts, both discovery set-ups), and the recorder ending with status 1 on
+    ``SystemError: null argument to internal routine`` from EventsExecutor's
+    ``spin_until_future_complete`` at shutdown (test_diagnostics). So the nodes keep
+    FastSpinner until those are understood; ``FTC_EXECUTOR=events`` selects the other.
+
     Callback groups are not consulted: everything runs in the spinning thread,
     one callback at a time (what a ``MutuallyExclusiveCallbackGroup`` would
     give). Entities must not be destroyed from *another* thread while it
@@ -567,8 +591,30 @@ class _SignalStop:
 STOP_DEADLINE = 1.2
 
 
+#: Environment variable naming the executor of :func:`run_node` (``fast``: FastSpinner, the
+#: default; ``events``: rclpy's experimental EventsExecutor); for ``bench/bench_executor.py``.
+EXECUTOR_ENV = "FTC_EXECUTOR"
+
+
+def events_executor(node: Node) -> Executor:
+    """rclpy's ``EventsExecutor`` on the node's context (spun with finite timeouts only: in
+    rclpy 7.1 an unbounded spin takes a core and runs nothing)."""
+    from rclpy.experimental.events_executor import EventsExecutor
+    return EventsExecutor(context=node.context)
+
+
+def default_executor_factory() -> Callable[[Node], Executor]:
+    """The executor :func:`run_node` uses: :data:`EXECUTOR_ENV`, else FastSpinner."""
+    choice = os.environ.get(EXECUTOR_ENV, "fast").strip().lower() or "fast"
+    if choice == "fast":
+        return FastSpinner
+    if choice == "events":
+        return events_executor
+    raise FtcError(f"{EXECUTOR_ENV}: expected 'fast' or 'events', got {choice!r}")
+
+
 def run_node(build: Callable[[Context], Node], args: Optional[Sequence[str]] = None, *,
-             executor_factory: Callable[[Node], Executor] = FastSpinner,
+             executor_factory: Optional[Callable[[Node], Executor]] = None,
              stop_deadline: Optional[float] = None,
              teardown_deadline: Optional[float] = None) -> int:
     """Run one node until SIGINT/SIGTERM; the body of every node's ``main()``.
@@ -583,7 +629,8 @@ def run_node(build: Callable[[Context], Node], args: Optional[Sequence[str]] = N
     args : sequence of str, optional
         Command line without the program name (default ``sys.argv[1:]``).
     executor_factory : callable(Node) -> Executor
-        Defaults to :class:`FastSpinner`.
+        Defaults to :func:`default_executor_factory` (:class:`FastSpinner` unless
+        ``FTC_EXECUTOR=events``).
     stop_deadline : float or None
         After SIGINT/SIGTERM, or once the spin has ended, the process ends within this many
         seconds, whatever holds it up (see :class:`_SignalStop`). For a process's entry
@@ -631,14 +678,19 @@ def run_node(build: Callable[[Context], Node], args: Optional[Sequence[str]] = N
         # the collector's reach, so that its full passes in the loop scan only what the loop made
         gc.collect()
         gc.freeze()
-        executor = executor_factory(node)
+        executor = (executor_factory or default_executor_factory())(node)
         if executor.get_nodes() == []:
             executor.add_node(node)
         try:
-            if stopper is not None:
-                executor.spin_until_future_complete(stopper.future)
-            else:
-                executor.spin()
+            if isinstance(executor, FastSpinner):
+                if stopper is not None:
+                    executor.spin_until_future_complete(stopper.future)
+                else:
+                    executor.spin()
+            else:   # rclpy's executors: finite timeouts (EventsExecutor needs them)
+                stop = stopper.future if stopper is not None else Future()
+                while not stop.done() and context.ok():
+                    executor.spin_until_future_complete(stop, timeout_sec=0.1)
         except (KeyboardInterrupt, ExternalShutdownException):
             pass
         except FtcError as exc:
@@ -650,6 +702,9 @@ def run_node(build: Callable[[Context], Node], args: Optional[Sequence[str]] = N
         hook = getattr(node, "before_shutdown", None)
         if hook is not None and context.ok():
             hook()
+        finish = getattr(node, "finish", None)   # a lifecycle node: the shutdown transition
+        if finish is not None and context.ok():
+            finish()
         if stopper is not None:
             stopper.mark_stopped()
         return 0
