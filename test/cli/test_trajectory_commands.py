@@ -20,6 +20,7 @@ import yaml
 from ftc_control.bags.reader import BagReader
 from ftc_control.core.control.trajectory import TrajectoryCommand, TrajectoryPoint
 from ftc_control.core.simulation.closed_loop import simulate
+from ftc_control.core.simulation.waypoints import random_waypoints
 from ftc_control.core.simulation.scenario import (build_node_objects, load_scenario_with,
                                                   scenario_path)
 from ftc_control.report.data import RunData
@@ -142,27 +143,6 @@ def test_a_refused_file_trajectory_is_said_and_the_run_holds(tmp_path: Path) -> 
 # --------------------------------------------------------------------------- the Panda
 
 
-def random_panda_trajectory(seed: int, model, q0: np.ndarray) -> TrajectoryCommand:
-    """Five waypoints drawn inside the joint limits (5 % of the range from them), times set
-    for at most 60 % of the velocity limits; every other trajectory with velocities at the
-    inner points."""
-    rng = np.random.default_rng(seed)
-    lo, hi, vmax = model.lower, model.upper, model.velocity_limit
-    span = hi - lo
-    pts = []
-    t = 0.0
-    prev = q0
-    p = lo + span * (0.05 + 0.9 * rng.uniform(size=(5, lo.size)))
-    for i in range(5):
-        t += max(0.8, float(np.max(2.0 * np.abs(p[i] - prev) / (0.6 * vmax))))
-        v = (0.2 * (p[i + 1] - p[i - 1]) / 2.0 if (seed % 2 and 0 < i < 4)
-             else np.zeros(0))
-        pts.append(TrajectoryPoint(p[i], v, np.zeros(0), np.zeros(0),
-                                   int(round(t * 1e3)) * 1_000_000))     # on the 1 kHz grid
-        prev = p[i]
-    return TrajectoryCommand(model.joints, tuple(pts))
-
-
 @pytest.mark.slow
 @pytest.mark.parametrize("which", ["waypoints file", "random 11", "random 12"])
 def test_panda_trajectory_scenario(which: str) -> None:
@@ -176,7 +156,7 @@ def test_panda_trajectory_scenario(which: str) -> None:
         from ftc_control.messages.joint_trajectory import load_yaml
         cmd = load_yaml(scenario_path("panda_waypoints"))
     else:
-        cmd = random_panda_trajectory(int(which.split()[1]), model, q0)
+        cmd = random_waypoints(int(which.split()[1]), model, q0)
     end = cmd.points[-1].time_from_start_ns * 1e-9 + 0.5
     r = simulate(sc, end, trajectories=[(-1, cmd)])
     assert r.outcomes == [(0, None)], r.outcomes
