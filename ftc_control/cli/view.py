@@ -72,6 +72,12 @@ def _add_arguments(p: argparse.ArgumentParser) -> None:
                         "effort, which spares the control loop's publishers the "
                         "acknowledgements (bench/bench_view.py: reliable made 10 times the "
                         "late periods at 1 kHz)")
+    p.add_argument("--max-rate", type=float, default=100.0, metavar="HZ",
+                   help="take at most this many messages a second of each topic (the newest "
+                        "at each turn), on a timer instead of a wake-up per message, so that a "
+                        "view of a 1 kHz loop costs it little (default: 100: a screen's rate, "
+                        "twice /tf's; 0: every message, as it arrives). Transient-local topics and "
+                        "/clock are always taken as they arrive")
     p.add_argument("--quiet", action="store_true", help="no messages but errors")
 
 
@@ -182,9 +188,17 @@ class _View:
         self.last_time_broadcast = 0.0
         self.pending: dict[str, list[float]] = {}   # latched topic -> when to resend
         self.sent = 0
+        # polled topics: subscribed on a node no executor spins (DDS keeps the newest message
+        # in the reader; nothing wakes this process), taken on one timer at --max-rate
+        self.polled: dict[str, tuple[Any, Any, Any]] = {}   # topic -> (sub, class, handler)
+        self.poll_node: Any = None
         self.discover()
         self.node.create_timer(0.5, self.discover)
         self.node.create_timer(0.05, self.service)
+        if options.max_rate > 0:
+            from rclpy.node import Node
+            self.poll_node = Node("ftc_view_polled", context=node.context)
+            self.node.create_timer(1.0 / options.max_rate, self.poll)
 
     # ---------------------------------------------------------------- channels
     def _channel(self, topic: str, msgtype: str) -> Any:
@@ -279,7 +293,9 @@ class _View:
         need = self._needed(watched)
         for topic in list(self.subs):
             if topic not in need:
-                self.node.destroy_subscription(self.subs.pop(topic))
+                owner = self.poll_node if topic in self.polled else self.node
+                self.polled.pop(topic, None)
+                owner.destroy_subscription(self.subs.pop(topic))
         for topic in need - set(self.subs):
             self._subscribe(topic, watched)
         now = time.monotonic()
@@ -311,11 +327,26 @@ class _View:
         infos = self.node.get_publishers_info_by_topic(topic)
         offered = [bag_qos.from_rclpy(i.qos_profile) for i in infos]
         holder: list[Any] = []
-        sub = self.node.create_subscription(cls, topic, self._callback(topic, cls, holder),
-                                       subscription_qos(offered, self.options.reliable),
-                                       raw=True)
+        qos = subscription_qos(offered, self.options.reliable)
+        on_message = self._callback(topic, cls, holder)
+        if self.poll_node is not None and topic not in self.latching and topic != "/clock":
+            from rclpy.qos import HistoryPolicy, QoSProfile
+            newest = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
+                                reliability=qos.reliability, durability=qos.durability)
+            sub = self.poll_node.create_subscription(cls, topic, lambda _m: None, newest,
+                                                     raw=True)
+            self.polled[topic] = (sub, cls, on_message)
+        else:
+            sub = self.node.create_subscription(cls, topic, on_message, qos, raw=True)
         holder.append(sub)
         self.subs[topic] = sub
+
+    def poll(self) -> None:
+        """Each polled topic's newest message, if one came since the last turn."""
+        for sub, cls, on_message in list(self.polled.values()):
+            got = sub.handle.take_message(cls, True)
+            if got is not None:
+                on_message(*got)
 
     def _callback(self, topic: str, cls: Any, holder: list[Any]) -> Any:
         from ftc_control.messages.joint_state import peek_stamp
@@ -367,6 +398,8 @@ class _View:
 
     def before_shutdown(self) -> None:
         self.server.stop()
+        if self.poll_node is not None:
+            self.poll_node.destroy_node()
 
 
 def make_view_node(context: Any, options: argparse.Namespace, kin: Any, fox: Any,

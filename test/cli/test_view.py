@@ -79,9 +79,13 @@ async def watch(port: int, seconds: float) -> tuple[dict, dict]:
 
 
 @pytest.mark.slow
-def test_view_serves_the_live_scenario_with_tf(ros_env, tmp_path):
+@pytest.mark.parametrize("max_rate", ["0", "100"])
+def test_view_serves_the_live_scenario_with_tf(ros_env, tmp_path, max_rate):
+    """Every message as it arrives (--max-rate 0: the counts below compare /tf with the
+    ground truth it came from), and the default, the newest message of each topic taken
+    100 times a second."""
     params = scenario_path("oftc1")
-    view, port = start_view(ros_env, "--port", "0", "--duration", "120")
+    view, port = start_view(ros_env, "--port", "0", "--duration", "120", "--max-rate", max_rate)
     try:
         with Graph(tmp_path, ros_env) as graph:
             for name in ("velocity_observer", "ftc_controller", "plant_simulator"):
@@ -111,7 +115,10 @@ def test_view_serves_the_live_scenario_with_tf(ros_env, tmp_path):
     assert counts["plant"] >= 2 * 10 and counts["reference"] >= 2 * 10, counts
     # 50 Hz of header stamps per arm: about one /tf in 20 ground-truth messages
     n_tf, n_truth = len(msgs["/tf"]), len(msgs["/plant/ground_truth"])
-    assert 2 * n_truth / 25 < n_tf < 2 * n_truth / 15 + 4, (n_tf, n_truth)
+    if max_rate == "0":   # /tf thinned to 50 Hz of the ground truth's stamps (1 kHz)
+        assert 2 * n_truth / 25 < n_tf < 2 * n_truth / 15 + 4, (n_tf, n_truth)
+    else:                 # at most the newest ground truth per 1/100 s; /tf from those
+        assert n_tf <= 2 * n_truth + 4, (n_tf, n_truth)
 
 
 @pytest.mark.parametrize("offered, reliable, want", [
