@@ -451,3 +451,32 @@ def test_clock_batches_equal_rclpy():
         assert rows[k].tobytes() == encode_clock(int(s))
         m = deserialize_message(rows[k].tobytes(), Clock)
         assert m.clock.sec * 10**9 + m.clock.nanosec == s
+
+
+def test_float64_multi_array_against_rclpy() -> None:
+    """decode_float64_multi_array reads what rclpy's serializer writes, layout dims included
+    (labels of several lengths shift the alignment of data), and refuses what is no message."""
+    from rclpy.serialization import serialize_message
+    from std_msgs.msg import Float64MultiArray, MultiArrayDimension
+
+    from ftc_control.errors import FtcInputError
+    from ftc_control.messages.joint_state import (decode_float64_multi_array,
+                                                  encode_float64_multi_array)
+
+    for labels in ([], ["j"], ["joints", "x"], ["abc", "defgh", ""]):
+        for data in ([], [1.5], [0.25, -3.0, 7.0e10]):
+            msg = Float64MultiArray()
+            msg.layout.dim = [MultiArrayDimension(label=lab, size=len(data), stride=1)
+                              for lab in labels]
+            msg.layout.data_offset = 3
+            msg.data = data
+            got = decode_float64_multi_array(serialize_message(msg))
+            assert got.tolist() == data, (labels, data)
+    assert decode_float64_multi_array(encode_float64_multi_array([2.0, -1.0])).tolist() == \
+        [2.0, -1.0]
+    bad = [(b"", "at least 8 bytes"),
+           (b"\x00\x00\x00\x00" + b"\x00" * 12, "little-endian"),      # big-endian header
+           (serialize_message(Float64MultiArray(data=[1.0, 2.0]))[:-12], "truncated")]
+    for raw, text in bad:
+        with pytest.raises(FtcInputError, match=text):
+            decode_float64_multi_array(raw)
