@@ -272,6 +272,10 @@ class FastSpinner(Executor):
     # -- running callbacks --------------------------------------------------------------
 
     def _call(self, callback: Callable, *args: Any) -> None:
+        # a callback of this turn may have shut the context down (a plant at max_duration):
+        # the others that were ready with it must not run on (publish from) a dead context
+        if not self._context.ok():
+            return
         result = callback(*args)
         if inspect.iscoroutine(result):
             self._start_task(result)
