@@ -6,7 +6,9 @@
 # runs the same scenario on the package's own plant. The plant carries what real drives do:
 #   rotor inertia 0.1 kg m^2 per joint and damping 1 N m s/rad (the values of MuJoCo
 #   Menagerie's franka_emika_panda/panda.xml), dry friction 0.8 N m (0.3 on the wrist; the
-#   order of the Coulomb terms identified on real Pandas), plus panda_trajectory's unknown
+#   Coulomb-like terms identified on real Pandas are 0.3-1.3 N m per joint: C. Gaz et al.,
+#   "Dynamic Identification of the Franka Emika Panda Robot With Retrieval of Feasible
+#   Parameters Using Penalty-Based Optimization", IEEE RA-L 2019), plus panda_trajectory's unknown
 #   1.5 kg payload and disturbance. The controller's URDF has no rotor inertia, no payload and
 #   half the friction.
 # Robust by design, not by luck: the gains come from
